@@ -1,0 +1,144 @@
+"""The small interfaces the executor, controllers and backends share (DESIGN section 3).
+
+- :class:`RobotBackend`: the CubiX body (simulator or hardware).
+- :class:`Clock`: ``now()`` and ``sleep_until(t)``; in simulation the world is
+  the clock and ``sleep_until`` advances physics.
+- :class:`Controller`: ``step(state, reference) -> WinchCommand``.
+
+State and command types are plain dataclasses of numpy arrays in SI units.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "WinchMode",
+    "RobotState",
+    "WinchCommand",
+    "RobotBackend",
+    "Clock",
+    "Controller",
+]
+
+
+class WinchMode(enum.IntEnum):
+    """What a winch does with its command."""
+
+    CURRENT = 0  #: track the commanded motor current [A]
+    BRAKE = 1  #: hold the drum still (brake / position hold)
+    PAYOUT = 2  #: feed wire freely at a low back-tension (a drone carries the end)
+    OFF = 3  #: motor unpowered (drum free but for friction)
+
+
+@dataclass
+class RobotState:
+    """What the robot knows about itself at time ``t``.
+
+    Attributes:
+        t: time [s] (backend clock).
+        position_in_world: body centre [m].
+        quat_xyzw: body orientation, body -> world.
+        linear_velocity_in_world: body-centre velocity [m/s].
+        angular_velocity_in_world: [rad/s].
+        wire_lengths: per winch, free wire length from exit point to anchor
+            as measured by the encoder [m].
+        wire_speeds: per winch, d(length)/dt, positive when paying out [m/s].
+        winch_currents: measured motor currents [A].
+        odometry_ok: False when the pose estimate is stale or lost.
+        odometry_age: seconds since the last odometry sample [s].
+    """
+
+    t: float
+    position_in_world: np.ndarray
+    quat_xyzw: np.ndarray
+    linear_velocity_in_world: np.ndarray
+    angular_velocity_in_world: np.ndarray
+    wire_lengths: np.ndarray
+    wire_speeds: np.ndarray
+    winch_currents: np.ndarray
+    odometry_ok: bool = True
+    odometry_age: float = 0.0
+
+    @property
+    def rotation(self) -> np.ndarray:
+        from cubix_mission.spatial import matrix_from_quat_xyzw
+
+        return matrix_from_quat_xyzw(self.quat_xyzw)
+
+    @property
+    def transform_body_to_world(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = self.rotation
+        T[:3, 3] = self.position_in_world
+        return T
+
+    @property
+    def twist_in_world(self) -> np.ndarray:
+        """``[v; omega]`` (6,) in world [m/s, rad/s]."""
+        return np.concatenate([self.linear_velocity_in_world, self.angular_velocity_in_world])
+
+
+@dataclass
+class WinchCommand:
+    """One command for every winch.
+
+    Attributes:
+        currents: motor current per winch [A] (used in ``CURRENT`` mode).
+        modes: :class:`WinchMode` per winch.
+        payout_tension: back-tension held in ``PAYOUT`` mode [N].
+        info: controller diagnostics for logging (not sent to hardware).
+    """
+
+    currents: np.ndarray
+    modes: np.ndarray
+    payout_tension: float = 2.0
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def hold(cls, num_winches: int) -> WinchCommand:
+        """All winches braked: the safe state while suspended."""
+        return cls(np.zeros(num_winches), np.full(num_winches, int(WinchMode.BRAKE)))
+
+    @classmethod
+    def off(cls, num_winches: int) -> WinchCommand:
+        return cls(np.zeros(num_winches), np.full(num_winches, int(WinchMode.OFF)))
+
+
+@runtime_checkable
+class RobotBackend(Protocol):
+    """The CubiX body: read its state, command its winches."""
+
+    num_winches: int
+
+    def read(self) -> RobotState:
+        """Latest state estimate (odometry + encoders)."""
+        ...
+
+    def command(self, cmd: WinchCommand) -> None:
+        """Apply one winch command; it holds until the next one."""
+        ...
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """Time source; simulation advances physics in ``sleep_until``."""
+
+    def now(self) -> float:
+        """Current time [s]."""
+        ...
+
+    def sleep_until(self, t: float) -> None:
+        """Block (or simulate) until time ``t`` [s]."""
+        ...
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """Turns state and a reference into a winch command."""
+
+    def step(self, state: RobotState, reference: Any) -> WinchCommand: ...

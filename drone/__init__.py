@@ -1,0 +1,1 @@
+"""Drone side: links, AprilTag detection, guidance."""

@@ -1,0 +1,1 @@
+"""Simulated world for cubix-mission: bodies, wires, winches, drones."""
