@@ -246,7 +246,7 @@ def test_via_velocity_is_exact_for_a_quadratic_path():
 
 
 def test_turn_around_via_does_not_overshoot():
-    poses = [Pose([0.0, 0.0, 0.5]), Pose([0.4, 0.2, 0.5]), Pose([0.0, 0.4, 0.5])]
+    poses = [Pose([0.0, 0.0, 0.5]), Pose([0.4, 0.1, 0.5]), Pose([0.3, 0.4, 0.5])]
     trajectory = Trajectory.through(poses, 2.0)
     assert trajectory.sample(trajectory.knot_times[1]).linear_velocity[0] == 0.0
     xs = [trajectory.sample(t).position[0] for t in np.linspace(0.0, 2.0, 201)]
