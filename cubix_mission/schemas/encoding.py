@@ -1,0 +1,185 @@
+"""How values are stored in the run log: compact JSON messages and the metadata record.
+
+- :func:`encode_message`: compact JSON bytes; numpy arrays and scalars are
+  converted; NaN and infinities, which JSON cannot hold (Foxglove would drop
+  the message), become ``null``. It uses ``orjson`` when that is installed
+  (about 10x faster on float-heavy messages, same bytes: both print the
+  shortest round-trip form of a float) and the standard library's C encoder
+  with ``separators=(",", ":")`` otherwise.
+- The MCAP ``Metadata`` record named :data:`METADATA_NAME` holds the run
+  metadata. MCAP metadata values are strings, so every non-string value is
+  JSON-encoded and its key is listed in the extra key ``json_keys``; the reader
+  decodes exactly those. :data:`LOG_FORMAT_VERSION` is stored with it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import enum
+import json
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+try:  # optional accelerator, see the module docstring
+    import orjson
+except ImportError:  # pragma: no cover - depends on the environment
+    orjson = None
+
+from cubix_mission import __version__
+from cubix_mission.errors import LogError
+
+__all__ = [
+    "LOG_FORMAT_VERSION",
+    "METADATA_NAME",
+    "REQUIRED_METADATA",
+    "encode_message",
+    "encode_message_stdlib",
+    "run_metadata",
+    "encode_metadata",
+    "decode_metadata",
+]
+
+#: Version of the log layout (topics, schemas, metadata); readers refuse newer logs.
+LOG_FORMAT_VERSION = 1
+#: Name of the MCAP metadata record that marks a cubix-mission log.
+METADATA_NAME = "cubix_mission"
+REQUIRED_METADATA = ("mission_file", "mission_text", "robot", "environment", "seed")
+_RESERVED_METADATA = ("log_format_version", "json_keys")
+
+
+def _plain(value: Any) -> Any:
+    """``json`` fallback for numpy arrays and scalars and enums."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, enum.Enum):
+        return value.value
+    raise TypeError(f"{type(value).__name__} is not JSON-serialisable")
+
+
+def _finite(value: Any) -> Any:
+    """Copy of ``value`` with non-finite floats replaced by None (JSON has no NaN)."""
+    if isinstance(value, float | np.floating):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _finite(value.tolist())
+    return value
+
+
+_ENCODER = json.JSONEncoder(
+    separators=(",", ":"), allow_nan=False, check_circular=False, default=_plain
+)
+
+
+def encode_message_stdlib(message: Mapping[str, Any]) -> bytes:
+    """:func:`encode_message` with the standard library only (the fallback)."""
+    try:
+        try:
+            return _ENCODER.encode(message).encode()
+        except ValueError:  # NaN or inf somewhere: rare, take the slow path
+            return _ENCODER.encode(_finite(message)).encode()
+    except TypeError as e:
+        raise LogError(f"message is not JSON-serialisable: {e}") from e
+
+
+if orjson is not None:
+    _OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+
+    def encode_message(message: Mapping[str, Any]) -> bytes:
+        """Compact JSON bytes of a message; numpy values are converted, NaN/inf become null.
+
+        Raises:
+            LogError: a value is not JSON-serialisable.
+        """
+        try:
+            return orjson.dumps(message, default=_plain, option=_OPTIONS)
+        except TypeError as e:  # orjson.JSONEncodeError is a TypeError
+            raise LogError(f"message is not JSON-serialisable: {e}") from e
+
+else:  # pragma: no cover - depends on the environment
+    encode_message = encode_message_stdlib
+
+
+def run_metadata(
+    *,
+    mission_file: str,
+    mission_text: str,
+    robot: Any,
+    environment: Any,
+    seed: int | None,
+    command_line: list[str] | None = None,
+    **extra: Any,
+) -> dict[str, Any]:
+    """The metadata dict :class:`RunLogger` expects; ``robot``/``environment`` may be objects.
+
+    Objects with a ``to_dict()`` method (:class:`~cubix_mission.robot.Robot`,
+    :class:`~cubix_mission.environment.Environment`) are converted to plain data.
+    """
+    out = {
+        "mission_file": str(mission_file),
+        "mission_text": mission_text,
+        "robot": robot.to_dict() if hasattr(robot, "to_dict") else robot,
+        "environment": environment.to_dict() if hasattr(environment, "to_dict") else environment,
+        "seed": seed,
+    }
+    if command_line is not None:
+        out["command_line"] = list(command_line)
+    out.update(extra)
+    return out
+
+
+def encode_metadata(metadata: Mapping[str, Any]) -> dict[str, str]:
+    """MCAP metadata values are strings: non-strings are JSON, their keys listed in json_keys."""
+    missing = [k for k in REQUIRED_METADATA if k not in metadata]
+    if missing:
+        raise LogError(
+            f"run metadata lacks {', '.join(missing)}; required keys: "
+            f"{', '.join(REQUIRED_METADATA)} (build it with run_metadata())"
+        )
+    reserved = [k for k in _RESERVED_METADATA if k in metadata]
+    if reserved:
+        raise LogError(f"run metadata must not set reserved keys {reserved}")
+    full: dict[str, Any] = {
+        "software_version": __version__,
+        "start_wall_time": _dt.datetime.now(_dt.UTC).isoformat(timespec="microseconds"),
+        "command_line": list(sys.argv),
+        **metadata,
+        "log_format_version": LOG_FORMAT_VERSION,
+    }
+    out: dict[str, str] = {}
+    json_keys = []
+    for key, value in full.items():
+        if isinstance(value, str):
+            out[str(key)] = value
+        else:
+            out[str(key)] = json.dumps(_finite(value), default=_plain)
+            json_keys.append(str(key))
+    out["json_keys"] = json.dumps(json_keys)
+    return out
+
+
+def decode_metadata(raw: Mapping[str, str], path: Path) -> dict[str, Any]:
+    try:
+        json_keys = set(json.loads(raw["json_keys"]))
+        out = {k: json.loads(v) if k in json_keys else v for k, v in raw.items()}
+    except (KeyError, ValueError) as e:
+        raise LogError(f"{path}: malformed {METADATA_NAME!r} metadata record ({e})") from e
+    del out["json_keys"]
+    version = out.get("log_format_version")
+    if not isinstance(version, int):
+        raise LogError(f"{path}: metadata has no integer log_format_version (got {version!r})")
+    if version > LOG_FORMAT_VERSION:
+        raise LogError(
+            f"{path} has log format version {version}, newer than this cubix-mission "
+            f"{__version__} understands (up to {LOG_FORMAT_VERSION}); upgrade cubix-mission"
+        )
+    return out
