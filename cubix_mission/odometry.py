@@ -149,8 +149,15 @@ def body_from_camera(
         if transform_odom_to_world is None
         else _transform("transform_odom_to_world", transform_odom_to_world)
     )
+    return _body_from_camera(sample, invert_transform(T_cb), T_ow)
+
+
+def _body_from_camera(
+    sample: OdometrySample, transform_body_to_camera: Array, T_ow: Array
+) -> tuple[Array, Array, Array]:
+    """:func:`body_from_camera` on validated transforms (the filter's fast path)."""
     transform_camera_to_world = T_ow @ sample.transform_camera_to_odom
-    transform_body_to_world = transform_camera_to_world @ invert_transform(T_cb)
+    transform_body_to_world = transform_camera_to_world @ transform_body_to_camera
     R_ow = T_ow[:3, :3]
     angular_velocity_in_world = R_ow @ sample.angular_velocity_in_odom
     lever_in_world = transform_body_to_world[:3, 3] - transform_camera_to_world[:3, 3]
@@ -212,12 +219,19 @@ def _constant_velocity_model(dt: float, spectral_density: float) -> tuple[Array,
     .. math:: F = \\begin{bmatrix} I & dt I \\\\ 0 & I \\end{bmatrix}, \\quad
               Q = q \\begin{bmatrix} dt^3/3 I & dt^2/2 I \\\\ dt^2/2 I & dt I \\end{bmatrix}
     """
-    eye = np.eye(3)
-    F = np.block([[eye, dt * eye], [np.zeros((3, 3)), eye]])
-    Q = spectral_density * np.block(
-        [[dt**3 / 3.0 * eye, dt**2 / 2.0 * eye], [dt**2 / 2.0 * eye, dt * eye]]
-    )
+    F = _EYE6 + dt * _UPPER
+    Q = (spectral_density * dt**3 / 3.0) * _UPPER_LEFT
+    Q += (spectral_density * dt**2 / 2.0) * _OFF_DIAGONAL
+    Q += (spectral_density * dt) * _LOWER_RIGHT
     return F, Q
+
+
+# Block patterns of the constant-velocity model: I in one 3x3 block, zeros elsewhere.
+_EYE6 = np.eye(6)
+_UPPER = np.eye(6, k=3)
+_UPPER_LEFT = np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+_LOWER_RIGHT = np.diag([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+_OFF_DIAGONAL = np.eye(6, k=3) + np.eye(6, k=-3)
 
 
 class OdometryFilter:
@@ -340,8 +354,8 @@ class OdometryFilter:
         if sample.confidence == 0.0 or (self._t is not None and sample.t <= self._t):
             self.rejected_count += 1
             return False
-        T, v, w = body_from_camera(
-            sample, self.transform_camera_to_body, self.transform_odom_to_world
+        T, v, w = _body_from_camera(
+            sample, invert_transform(self.transform_camera_to_body), self.transform_odom_to_world
         )
         p, R = T[:3, 3], T[:3, :3]
         if self._t is None or sample.t - self._t > self.reset_gap:

@@ -72,7 +72,7 @@ class SpeedCheck:
         return float(self.peak_speeds[self.worst_wire])
 
 
-def _golden_max(f, lo: float, hi: float, iterations: int = 30) -> tuple[float, float]:
+def _golden_max(f, lo: float, hi: float, iterations: int = 24) -> tuple[float, float]:
     """Maximise a unimodal ``f`` on ``[lo, hi]`` by golden-section search."""
     g = 0.5 * (math.sqrt(5.0) - 1.0)
     x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
@@ -113,8 +113,9 @@ def check_wire_speeds(
     """Check the wire winding speeds ``ldot = -W^T xi`` along a trajectory.
 
     Samples ``samples`` uniform times plus both sides of every knot, then
-    refines each wire's speed and acceleration peaks by golden-section search
-    between the neighbouring samples. The winch limit (paper: 242 mm/s)
+    refines each wire's speed peak (and acceleration peak, if
+    ``max_acceleration`` is given; otherwise the sampled maximum is reported)
+    by golden-section search between the neighbouring samples. The winch limit (paper: 242 mm/s)
     applies to winding in and paying out alike; a peak counts as exceeding
     when it is above the limit by more than a relative 1e-9.
 
@@ -145,6 +146,14 @@ def check_wire_speeds(
         xi, acc = ref.twist, ref.acceleration
         return geometry.length_rates(xi), geometry.accelerations(xi, acc)
 
+    def speed(t: float, i: int) -> float:
+        ref = trajectory.sample(t)
+        geometry.update(ref.rotation, ref.position)
+        return abs(float(geometry.length_rates(ref.twist)[i]))
+
+    def acceleration(t: float, i: int) -> float:
+        return abs(float(rates(t)[1][i]))
+
     # Accelerations jump at the knots (the spline is C1): sample both sides.
     knots = np.asarray(trajectory.knot_times, dtype=float)
     left_of_knots = knots[1:-1] - 1e-9 * trajectory.duration
@@ -155,8 +164,11 @@ def check_wire_speeds(
     values = [rates(float(t)) for t in times]
     speeds = np.abs(np.array([v[0] for v in values]))
     accelerations = np.abs(np.array([v[1] for v in values]))
-    peak_speeds, peak_times = _refine(speeds, times, lambda t, i: abs(rates(t)[0][i]))
-    peak_accelerations, _ = _refine(accelerations, times, lambda t, i: abs(rates(t)[1][i]))
+    peak_speeds, peak_times = _refine(speeds, times, speed)
+    if max_acceleration is None:
+        peak_accelerations = accelerations.max(axis=0)
+    else:
+        peak_accelerations, _ = _refine(accelerations, times, acceleration)
     over = speeds > max_speed
     if max_acceleration is not None:
         over |= accelerations > max_acceleration
