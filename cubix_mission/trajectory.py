@@ -58,6 +58,7 @@ __all__ = [
     "Trajectory",
     "SpeedCheck",
     "check_wire_speeds",
+    "inverse_right_jacobian",
 ]
 
 Array = NDArray[np.float64]
