@@ -1,0 +1,85 @@
+"""Controller step and tension solve along a moving path (m = 8 and m = 4)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from benchmarks.timing import row, time_calls
+from cubix_mission.control import PoseController
+from cubix_mission.interfaces import RobotState
+from cubix_mission.kinematics import WireLayout
+from cubix_mission.layouts import frame_8wire_layout
+from cubix_mission.robot import load_robot
+from cubix_mission.spatial import matrix_from_rpy, quat_xyzw_from_matrix
+
+
+def _path(n: int):
+    """A vertical 0.45 m lift with a slow yaw wobble, sampled at 1 kHz."""
+    t = np.arange(n) * 1e-3
+    s = 0.5 - 0.5 * np.cos(np.pi * np.clip(t / max(t[-1], 1e-9), 0, 1))
+    z = 0.31 + 0.45 * s
+    yaw = 0.03 * np.sin(2 * np.pi * 0.5 * t)
+    return z, yaw
+
+
+def _bench(layout: WireLayout, n: int, label: str) -> list[dict]:
+    robot = load_robot()
+    ctrl = PoseController(robot, layout)
+    z, yaw = _path(n)
+    zero = np.zeros(3)
+    states, refs = [], []
+    rng = np.random.default_rng(0)
+    for k in range(n):
+        R = matrix_from_rpy([0, 0, yaw[k]])
+        p = np.array([0.0, -0.1, z[k]])
+        states.append(
+            RobotState(
+                t=k * 1e-3,
+                position_in_world=p + rng.normal(0, 1e-3, 3),
+                quat_xyzw=quat_xyzw_from_matrix(R),
+                linear_velocity_in_world=rng.normal(0, 1e-2, 3),
+                angular_velocity_in_world=rng.normal(0, 1e-2, 3),
+                wire_lengths=np.ones(8),
+                wire_speeds=rng.normal(0, 0.05, 8),
+                winch_currents=np.zeros(8),
+            )
+        )
+        refs.append(
+            SimpleNamespace(
+                position=p,
+                rotation=R,
+                linear_velocity=zero,
+                angular_velocity=zero,
+                linear_acceleration=zero,
+                angular_acceleration=zero,
+            )
+        )
+    step = time_calls(lambda i: ctrl.step(states[i % n], refs[i % n]), n)
+    solves = []
+    W = ctrl.geometry.W
+    wrenches = []
+    for k in range(n):
+        ctrl.step(states[k], refs[k])
+        wrenches.append((W.copy(), ctrl.output.reference.copy()))
+    solve = time_calls(lambda i: ctrl.solver.solve(*wrenches[i % n]), n)
+    solves.append(solve)
+    m = layout.num_wires
+    goal_step = "<= 100 us median, <= 250 us p99" if m == 8 else ""
+    return [
+        row(f"controller_step_m{m}", step, goal_step, label),
+        row(
+            f"tension_solve_osqp_m{m}",
+            solve,
+            "<= 30 us median" if m == 8 else "",
+            "OSQP, polished, warm-started",
+        ),
+    ]
+
+
+def run(quick: bool = False) -> list[dict]:
+    n = 500 if quick else 4000
+    layout = frame_8wire_layout()
+    four = WireLayout((0, 1, 2, 3), layout.anchors_in_world[:4])
+    return _bench(layout, n, "frame layout, lift path") + _bench(four, n, "4 wires")
