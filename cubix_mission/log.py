@@ -35,7 +35,7 @@ from mcap.writer import CompressionType, Writer
 
 from cubix_mission import __version__
 from cubix_mission.errors import LogError
-from cubix_mission.schemas import TopicDefinition, topic_definition
+from cubix_mission.schemas import TopicDefinition, schema_problem, topic_definition
 from cubix_mission.schemas.encoding import (
     LOG_FORMAT_VERSION,
     METADATA_NAME,
@@ -57,11 +57,7 @@ __all__ = [
 ]
 
 _MAGIC = b"\x89MCAP0\r\n"
-_COMPRESSION = {
-    "zstd": CompressionType.ZSTD,
-    "lz4": CompressionType.LZ4,
-    "none": CompressionType.NONE,
-}
+_COMPRESSION = {c.name.lower(): c for c in CompressionType}
 
 
 def _ns(t: float) -> int:
@@ -111,8 +107,6 @@ class Decimator:
         if t < self._next - 1e-6 * self.period:
             return False
         self._next = max(self._next + self.period, t + self.period * (1.0 - 1e-6))
-        if self._next <= t:
-            self._next = t + self.period
         return True
 
 
@@ -187,7 +181,7 @@ class RunLogger:
         self._channels: dict[str, int] = {}
         self._schema_ids: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
-        self._validators: dict[str, Any] = {}
+        self._definitions: dict[str, TopicDefinition] = {}
         self._flush_at_once: set[int] = set()
         self._flush_t = 0.0
         self._flush_wall = self._fsync_wall = time.monotonic()
@@ -286,24 +280,14 @@ class RunLogger:
         self._sequence[channel] = 0
         if definition.flush_at_once:
             self._flush_at_once.add(channel)
-        self._validators[topic] = definition
+        self._definitions[topic] = definition
         return channel
 
     def _check(self, topic: str, t: float, message: Mapping[str, Any]) -> None:
-        try:
-            import jsonschema
-        except ImportError as e:  # pragma: no cover - depends on the environment
-            raise LogError("RunLogger(validate=True) needs the jsonschema package") from e
-        entry = self._validators[topic]
-        if isinstance(entry, TopicDefinition):
-            cls = jsonschema.validators.validator_for(entry.schema)
-            entry = self._validators[topic] = (entry.schema_name, cls(entry.schema))
-        name, validator = entry
-        plain = json.loads(encode_message(message))
-        error = next(iter(validator.iter_errors(plain)), None)
-        if error is not None:
-            where = "/".join(str(p) for p in error.absolute_path) or "<root>"
-            raise LogError(f"{topic} at t={t}: field {where} breaks schema {name}: {error.message}")
+        definition = self._definitions[topic]
+        problem = schema_problem(definition, json.loads(encode_message(message)))
+        if problem is not None:
+            raise LogError(f"{topic} at t={t}: {problem}")
 
 
 # -- reading -----------------------------------------------------------------------------------

@@ -23,11 +23,13 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
+from cubix_mission.errors import LogError
 from cubix_mission.schemas.project import DRONE_SCHEMAS, PROJECT_SCHEMAS
 
 __all__ = [
     "TopicDefinition",
     "topic_definition",
+    "schema_problem",
     "foxglove_schema",
     "project_topics",
     "FOXGLOVE_TOPICS",
@@ -111,3 +113,29 @@ def topic_definition(topic: str) -> TopicDefinition | None:
         )
     name, schema = DRONE_SCHEMAS[leaf]
     return TopicDefinition(topic, name, schema)
+
+
+_VALIDATORS: dict[int, tuple[dict, Any]] = {}
+
+
+def schema_problem(definition: TopicDefinition, message: Any) -> str | None:
+    """The first way ``message`` (plain JSON data) breaks its topic's schema, or None.
+
+    Uses the ``jsonschema`` package (validators are cached per schema).
+
+    Raises:
+        LogError: ``jsonschema`` is not installed.
+    """
+    entry = _VALIDATORS.get(id(definition.schema))
+    if entry is None:
+        try:
+            import jsonschema
+        except ImportError as e:  # pragma: no cover - depends on the environment
+            raise LogError("schema validation needs the jsonschema package") from e
+        cls = jsonschema.validators.validator_for(definition.schema)
+        entry = _VALIDATORS[id(definition.schema)] = (definition.schema, cls(definition.schema))
+    error = next(iter(entry[1].iter_errors(message)), None)
+    if error is None:
+        return None
+    where = "/".join(str(p) for p in error.absolute_path) or "<root>"
+    return f"field {where} breaks schema {definition.schema_name}: {error.message}"

@@ -78,7 +78,7 @@ def _topic(
     return {"$schema": SCHEMA_DIALECT, **schema}
 
 
-_WRENCH = "wrench about the body centre in world, [Fx, Fy, Fz, Mx, My, Mz] [N, N, N, N m, N m, N m]"
+_WRENCH = "about the body centre in world, [Fx, Fy, Fz, Mx, My, Mz] [N, N, N, N m, N m, N m]"
 _STEP_STATUS = ("started", "succeeded", "failed", "aborted", "retrying")
 _SEVERITY = ("info", "warning", "error", "fatal")
 
@@ -117,13 +117,13 @@ CUBIX_REFERENCE = _topic(
 
 CUBIX_WRENCH = _topic(
     "cubix_mission.Wrench",
-    "Wrenches of the pose controller; each is " + _WRENCH + ".",
+    "Wrenches of the pose controller, each " + _WRENCH + ".",
     {
-        "feedback": _vec("PID feedback wrench " + _WRENCH, 6),
-        "gravity": _vec("gravity compensation wrench " + _WRENCH, 6),
-        "reference": _vec("total wrench asked of the wires, w_ref " + _WRENCH, 6),
-        "achieved": _vec("wrench of the distributed tensions, W f " + _WRENCH, 6),
-        "residual": _vec("reference - achieved " + _WRENCH, 6),
+        "feedback": _vec("PID feedback wrench, " + _WRENCH, 6),
+        "gravity": _vec("gravity compensation wrench, " + _WRENCH, 6),
+        "reference": _vec("wrench asked of the wires, w_ref = feedback + gravity, " + _WRENCH, 6),
+        "achieved": _vec("wrench of the final tensions, W f, " + _WRENCH, 6),
+        "residual": _vec("reference - achieved, " + _WRENCH, 6),
     },
 )
 
@@ -136,8 +136,12 @@ CUBIX_TENSION = _topic(
         "final": _vec("tensions commanded after clamping and rate limits [N]"),
         "min": _vec("lower tension bound per wire used by the solver [N]"),
         "max": _vec("upper tension bound per wire used by the solver [N]"),
-        "saturated_low": _list(_bool("final at its lower bound"), "per wire"),
-        "saturated_high": _list(_bool("final at its upper bound"), "per wire"),
+        "saturated_low": _list(
+            _bool("at lower bound"), "per wire: final tension at its lower bound"
+        ),
+        "saturated_high": _list(
+            _bool("at upper bound"), "per wire: final tension at its upper bound"
+        ),
         "status": _str("solver status, e.g. solved, infeasible, unreachable, degraded"),
         "solve_time_us": _num("solver wall time [us]"),
         "capacity_indicator": _num("distance to the tension bounds, larger is safer [N]"),
@@ -151,8 +155,10 @@ CUBIX_CURRENT = _topic(
     {
         "winches": _list(_int("winch index"), "winch indices, 0-based"),
         "current": _vec("commanded motor current per winch [A]"),
-        "clamped": _list(_bool("current clamped to the driver limit"), "per winch"),
-        "modes": _list(_str("WinchMode name: CURRENT, BRAKE, PAYOUT or OFF"), "per winch"),
+        "clamped": _list(_bool("clamped"), "per winch: current clamped to the driver limit"),
+        "modes": _list(
+            _str("WinchMode name"), "per winch: WinchMode name, CURRENT, BRAKE, PAYOUT or OFF"
+        ),
     },
 )
 
@@ -270,10 +276,16 @@ SIM_TRUTH = _topic(
         "angular_velocity": _vec("true angular velocity in world [rad/s]", 3),
         "tensions": _vec("true wire tensions [N]"),
         "unstretched_lengths": _vec("unstretched free wire lengths [m]"),
-        "anchors": _list(_point("anchor point in world [m]"), "per wire"),
-        "exit_points": _list(_point("wire exit point in world [m]"), "per wire"),
-        "attached": _list(_bool("wire end tied to its anchor"), "per wire"),
-        "broken": _list(_bool("wire broke (tension above its breaking strength)"), "per wire"),
+        "anchors": _list(
+            _point("anchor point in world [m]"), "per wire: anchor point in world [m]"
+        ),
+        "exit_points": _list(
+            _point("exit point in world [m]"), "per wire: exit point on the cube in world [m]"
+        ),
+        "attached": _list(_bool("tied"), "per wire: the wire end is tied to its anchor"),
+        "broken": _list(
+            _bool("broken"), "per wire: the wire broke (tension above its breaking strength)"
+        ),
         "payloads": _list(_PAYLOAD, "payloads in the world"),
     },
 )

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import jsonschema
 import numpy as np
@@ -234,6 +235,26 @@ def test_number_fields_describe_their_units():
 
     for topic in EXAMPLES:
         walk(topic_definition(topic).schema, topic)
+
+
+def test_docs_list_every_field_of_every_topic():
+    docs = (Path(__file__).parents[2] / "docs" / "log-topics.md").read_text()
+
+    def fields(schema, prefix=""):
+        for name, field in schema.get("properties", {}).items():
+            yield prefix + name
+            yield from fields(field, f"{prefix}{name}.")
+            yield from fields(field.get("items", {}), f"{prefix}{name}[].")
+
+    for topic in EXAMPLES:
+        definition = topic_definition(topic)
+        documented = topic.replace("/d1/", "/<name>/")
+        assert f"### `{documented}` (`{definition.schema_name}`)" in docs
+        section = docs.split(f"### `{documented}`")[1].split("### ")[0]
+        for name in fields(definition.schema):
+            assert f"| `{name}` |" in section, (topic, name)
+    for key in ("mission_file", "mission_text", "robot", "environment", "seed", "json_keys"):
+        assert f"| `{key}` |" in docs
 
 
 def test_drone_topics_share_one_schema_and_unknown_names_are_none():
