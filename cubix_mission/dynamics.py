@@ -68,6 +68,10 @@ class BodyModel:
         total = model.inertias[1]
         self.com_in_body = np.array(total.lever)
         self.inertia_about_com = np.array(total.inertia)
+        # Spatial inertia about the body centre in body axes (pinocchio's 6x6 matrix,
+        # linear part first): rotated to world per tick in spatial_inertia_in_world.
+        self._inertia_body = np.array(total.matrix())
+        self._rot6 = np.zeros((6, 6))
 
     def set_payload(self, mass: float, offset_in_body: Array, inertia_about_com: Array) -> None:
         """Hook a rigid payload (mass [kg], centre in body [m], inertia [kg m^2])."""
@@ -100,13 +104,7 @@ class BodyModel:
 
     def spatial_inertia_in_world(self, rotation: Array) -> Array:
         """6x6 inertia about the body centre in world axes (for acceleration feedforward)."""
-        c = rotation @ self.com_in_body
-        Ic = rotation @ self.inertia_about_com @ rotation.T
-        m = self.mass
-        cx = np.array([[0, -c[2], c[1]], [c[2], 0, -c[0]], [-c[1], c[0], 0]])
-        M = np.zeros((6, 6))
-        M[:3, :3] = m * np.eye(3)
-        M[:3, 3:] = -m * cx
-        M[3:, :3] = m * cx
-        M[3:, 3:] = Ic - m * cx @ cx
-        return M
+        X = self._rot6
+        X[:3, :3] = rotation
+        X[3:, 3:] = rotation
+        return X @ self._inertia_body @ X.T

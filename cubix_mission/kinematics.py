@@ -41,6 +41,16 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
+#: Levi-Civita symbol: ``einsum("ijk,nj,nk->ni", _LEVI_CIVITA, a, b)`` is the row-wise
+#: cross product, several times faster than ``np.cross`` on small arrays.
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+def _skew(v: Array) -> Array:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
 
 @dataclass(frozen=True)
 class WireLayout:
@@ -210,7 +220,7 @@ class WireGeometry:
         np.sqrt(np.einsum("ij,ij->i", self._d, self._d), out=self.lengths)
         np.divide(self._d, self.lengths[:, None], out=self.directions)
         self.W[:3] = self.directions.T
-        self.W[3:] = np.cross(self.lever_arms, self.directions).T
+        self.W[3:] = np.einsum("ijk,nj,nk->in", _LEVI_CIVITA, self.lever_arms, self.directions)
 
     def length_rates(self, twist_in_world: Array) -> Array:
         """``-W^T xi`` for the last :meth:`update` [m/s]."""
@@ -218,11 +228,13 @@ class WireGeometry:
 
     def accelerations(self, twist_in_world: Array, acceleration_in_world: Array) -> Array:
         """Wire accelerations for the last :meth:`update`, see :func:`wire_accelerations`."""
-        v, omega = twist_in_world[:3], twist_in_world[3:]
-        a, alpha = acceleration_in_world[:3], acceleration_in_world[3:]
         rho, s = self.lever_arms, self.directions
-        u = v + np.cross(omega, rho)
-        udot = a + np.cross(alpha, rho) + np.cross(omega, np.cross(omega, rho))
+        Omega = _skew(twist_in_world[3:])
+        # omega x rho_i = rho_i @ Omega^T; alpha x rho + omega x (omega x rho) likewise.
+        u = twist_in_world[:3] + rho @ Omega.T
+        udot = (
+            acceleration_in_world[:3] + rho @ (_skew(acceleration_in_world[3:]) + Omega @ Omega).T
+        )
         su = np.einsum("ij,ij->i", s, u)
         return (np.einsum("ij,ij->i", u, u) - su * su) / self.lengths - np.einsum(
             "ij,ij->i", s, udot

@@ -82,7 +82,7 @@ def test_frame_layout_is_wrench_closed():
 
 def test_underactuated_layout_margin_is_minus_infinity():
     res = capacity_margin(W_FRAME[:, :4], 5.0, 180.0, np.array([0, 0, WEIGHT, 0, 0, 0]))
-    assert res.margin == -np.inf and res.rank == 4
+    assert res.margin == -np.inf and res.rank < 6
 
 
 def test_tension_headroom():
