@@ -8,10 +8,11 @@ and publish time of a message are its run time ``t`` in nanoseconds.
 Crash safety: MCAP buffers messages in an open chunk that is lost if the process
 dies. :class:`RunLogger` closes the chunk and hands it to the operating system
 at least every ``flush_period`` seconds of run time *or* wall time, and at once
-for ``/mission/step`` and ``/mission/fault``; it calls ``os.fsync`` at most once
-per ``flush_period`` of wall time. A ``kill -9`` therefore loses at most the last
-``flush_period`` of messages (measured in ``tests/cubix_mission/test_log.py``);
-:class:`LogReader` recovers the rest of a file that has no footer.
+for ``/mission/step`` and ``/mission/fault``; a background thread calls
+``os.fsync`` at most once per ``flush_period`` of wall time (against power
+cuts). A ``kill -9`` therefore loses at most the last ``flush_period`` of
+messages (measured in ``tests/cubix_mission/test_log.py``); :class:`LogReader`
+recovers the rest of a file that has no footer.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import re
 import threading
 import time
 from collections.abc import Iterable, Iterator, Mapping
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -39,9 +41,10 @@ from cubix_mission.schemas import TopicDefinition, schema_problem, topic_definit
 from cubix_mission.schemas.encoding import (
     LOG_FORMAT_VERSION,
     METADATA_NAME,
-    decode_metadata,
     encode_message,
     encode_metadata,
+    log_time_ns,
+    metadata_from_records,
     run_metadata,
 )
 
@@ -58,12 +61,6 @@ __all__ = [
 
 _MAGIC = b"\x89MCAP0\r\n"
 _COMPRESSION = {c.name.lower(): c for c in CompressionType}
-
-
-def _ns(t: float) -> int:
-    if not t >= 0.0:  # also rejects NaN
-        raise LogError(f"run time t must be a finite number >= 0 s, got {t!r}")
-    return int(t * 1e9 + 0.5)
 
 
 def default_log_path(
@@ -186,6 +183,8 @@ class RunLogger:
         self._flush_t = 0.0
         self._flush_wall = self._fsync_wall = time.monotonic()
         self._sync()
+        self._fsyncer = ThreadPoolExecutor(1, thread_name_prefix="RunLogger-fsync")
+        self._fsync_job: Future | None = None
         return self
 
     def close(self) -> None:
@@ -195,6 +194,7 @@ class RunLogger:
                 self._closed = True
                 return
             try:
+                self._fsyncer.shutdown(wait=True)  # the file must outlive a running fsync
                 self._writer.finish()
                 self._sync()
             finally:
@@ -229,7 +229,7 @@ class RunLogger:
             LogError: unknown topic, logger not open, bad ``t``, unserialisable message,
                 or (with ``validate``) a message that does not match its schema.
         """
-        ns = _ns(t)
+        ns = log_time_ns(t)
         data = encode_message(message)
         with self._lock:
             if self._writer is None:
@@ -249,9 +249,10 @@ class RunLogger:
             ):
                 self._flush_t, self._flush_wall = t, now
                 self._writer.flush()
-                if now - self._fsync_wall >= self.flush_period:
-                    self._fsync_wall = now
-                    os.fsync(self._stream.fileno())
+                job = self._fsync_job
+                if now - self._fsync_wall >= self.flush_period and (job is None or job.done()):
+                    self._fsync_wall = now  # in the background: write never waits for the disk
+                    self._fsync_job = self._fsyncer.submit(os.fsync, self._stream.fileno())
 
     def flush(self) -> None:
         """Hand everything written so far to the file and sync it."""
@@ -301,7 +302,6 @@ class _Index:
     topics: dict[str, int]  # topic -> message count
     truncated: bool
     last_time: float | None
-    library: str = ""
     recovery_note: str = ""
     # Only for files without a usable summary: (log_time, topic, data), in log-time order.
     recovered: list[tuple[int, str, bytes]] = field(default_factory=list)
@@ -327,8 +327,8 @@ def _read_indexed(path: Path, f: Any) -> _Index | None:
         count = stats.channel_message_counts.get(channel.id, 0)
         topics[channel.topic] = topics.get(channel.topic, 0) + count
     last = stats.message_end_time * 1e-9 if stats.message_count else None
-    meta = _find_metadata(path, records, library)
-    return _Index(meta, topics, truncated=False, last_time=last, library=library)
+    meta = metadata_from_records(path, records, library)
+    return _Index(meta, topics, truncated=False, last_time=last)
 
 
 def _read_stream(path: Path, f: Any) -> _Index:
@@ -360,30 +360,13 @@ def _read_stream(path: Path, f: Any) -> _Index:
                 take(record)
     except Exception as e:  # the torn tail of a killed run fails in any decoder
         note = f"stopped at an unreadable record: {type(e).__name__} {e}".strip()
-    meta = _find_metadata(path, records, library, complete)
+    meta = metadata_from_records(path, records, library, complete)
     messages.sort(key=lambda m: m[0])
     topics: dict[str, int] = {c.topic: 0 for c in channels.values()}
     for _, topic, _ in messages:
         topics[topic] += 1
     last = messages[-1][0] * 1e-9 if messages else None
-    return _Index(meta, topics, not complete, last, library, note, messages)
-
-
-def _find_metadata(
-    path: Path, records: Iterable[Metadata], library: str, complete: bool = True
-) -> dict[str, Any]:
-    for record in records:
-        if record.name == METADATA_NAME:
-            return decode_metadata(record.metadata, path)
-    if library.startswith("cubix-mission") and not complete:
-        raise LogError(
-            f"{path} was cut short before the end of its {METADATA_NAME!r} metadata record "
-            "(the run died while opening its log); nothing is recoverable"
-        )
-    raise LogError(
-        f"{path} is an MCAP file but not a cubix-mission log: it has no {METADATA_NAME!r} "
-        f"metadata record (written by {library or 'an unknown tool'!r})"
-    )
+    return _Index(meta, topics, not complete, last, note, messages)
 
 
 class LogReader:

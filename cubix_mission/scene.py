@@ -25,6 +25,7 @@ import numpy as np
 from cubix_mission.environment import Environment
 from cubix_mission.errors import LogError
 from cubix_mission.robot import Robot
+from cubix_mission.schemas.encoding import log_time_ns
 from cubix_mission.spatial import quat_xyzw_from_matrix
 
 __all__ = [
@@ -92,9 +93,7 @@ class DroneView(NamedTuple):
 
 def timestamp(t: float) -> dict[str, int]:
     """Foxglove time ``{sec, nsec}`` of run time ``t`` >= 0 [s]."""
-    if not t >= 0.0:
-        raise LogError(f"run time t must be a finite number >= 0 s, got {t!r}")
-    sec, nsec = divmod(int(t * 1e9 + 0.5), 1_000_000_000)
+    sec, nsec = divmod(log_time_ns(t), 1_000_000_000)
     return {"sec": sec, "nsec": nsec}
 
 

@@ -18,11 +18,12 @@ import datetime as _dt
 import enum
 import json
 import sys
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from mcap.records import Metadata
 
 try:  # optional accelerator, see the module docstring
     import orjson
@@ -41,6 +42,8 @@ __all__ = [
     "run_metadata",
     "encode_metadata",
     "decode_metadata",
+    "metadata_from_records",
+    "log_time_ns",
 ]
 
 #: Version of the log layout (topics, schemas, metadata); readers refuse newer logs.
@@ -183,3 +186,42 @@ def decode_metadata(raw: Mapping[str, str], path: Path) -> dict[str, Any]:
             f"{__version__} understands (up to {LOG_FORMAT_VERSION}); upgrade cubix-mission"
         )
     return out
+
+
+def log_time_ns(t: float) -> int:
+    """MCAP log time [ns] of run time ``t`` [s], rounded to the nearest nanosecond.
+
+    Raises:
+        LogError: ``t`` is negative or NaN.
+    """
+    if not t >= 0.0:  # also rejects NaN
+        raise LogError(f"run time t must be a finite number >= 0 s, got {t!r}")
+    return int(t * 1e9 + 0.5)
+
+
+def metadata_from_records(
+    path: Path, records: Iterable[Metadata], library: str, complete: bool = True
+) -> dict[str, Any]:
+    """The decoded run metadata among MCAP ``Metadata`` records.
+
+    Args:
+        path: the file (for messages).
+        records: its metadata records.
+        library: the writer named in the file header.
+        complete: False if the file ends early.
+
+    Raises:
+        LogError: no such record (another tool's file, or cut short), or a bad one.
+    """
+    for record in records:
+        if record.name == METADATA_NAME:
+            return decode_metadata(record.metadata, path)
+    if library.startswith("cubix-mission") and not complete:
+        raise LogError(
+            f"{path} was cut short before the end of its {METADATA_NAME!r} metadata record "
+            "(the run died while opening its log); nothing is recoverable"
+        )
+    raise LogError(
+        f"{path} is an MCAP file but not a cubix-mission log: it has no {METADATA_NAME!r} "
+        f"metadata record (written by {library or 'an unknown tool'!r})"
+    )
