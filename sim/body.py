@@ -1,0 +1,226 @@
+"""The CubiX body as a 6-DoF rigid body: mass properties, Newton-Euler, SO(3) drift.
+
+Coordinates (DESIGN section 4): the body's origin ``O`` is the cube centre, the
+CoM lies at ``c_b`` (``Robot.com_in_body``, (0, 0, -0.01) m for the shipped
+robot). The generalized velocity is the twist ``xi = [v; omega]``: velocity of
+``O`` and angular velocity, both in ``world``. With ``c = R c_b``,
+``I = R I_com R^T`` and ``[c]`` the skew matrix of ``c``, the equations of motion
+about ``O`` are
+
+.. math::
+
+    M(R) \\dot\\xi = w - b(R, \\omega), \\qquad
+    M = \\begin{bmatrix} m 1 & -m [c] \\\\ m [c] & I - m [c][c] \\end{bmatrix},
+
+    b = \\begin{bmatrix} m\\, \\omega \\times (\\omega \\times c) \\\\
+        \\omega \\times I \\omega + m\\, c \\times (\\omega \\times (\\omega \\times c))
+        \\end{bmatrix}
+
+where ``w`` is the applied wrench about ``O`` in world [N, N m] and ``dxi/dt``
+the classical acceleration of ``O`` and the angular acceleration. The
+derivation is Newton at the CoM and Euler about it, moved to ``O``;
+``tests/sim/test_body.py`` checks it against pinocchio's ABA
+(:func:`compute_acceleration_pinocchio`), and the hand-written form is used in
+the step because it is faster (see ``benchmarks/bench_sim.py``) and the implicit
+damping of the integrator needs ``M`` explicitly anyway.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "GRAVITY",
+    "MassProperties",
+    "compute_mass_matrix",
+    "compute_bias_wrench",
+    "compute_gravity_wrench",
+    "compute_acceleration",
+    "compute_acceleration_pinocchio",
+    "rotate_by_world_rotation_vector",
+    "cross3",
+]
+
+Array = NDArray[np.float64]
+
+GRAVITY = 9.80665  #: standard gravity [m/s^2], along -z of world
+
+
+def _skew(v: Array) -> Array:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def cross3(a: Array, b: Array) -> Array:
+    """3-vector cross product (``np.cross`` is ~10x slower for one pair)."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+@dataclass(frozen=True)
+class MassProperties:
+    """Mass, CoM and rotational inertia of a rigid body in its body frame.
+
+    Attributes:
+        mass: [kg].
+        com_in_body: centre of mass [m], body frame.
+        inertia_about_com: 3x3 inertia about the CoM, body axes [kg m^2].
+    """
+
+    mass: float
+    com_in_body: np.ndarray
+    inertia_about_com: np.ndarray
+
+    def __post_init__(self) -> None:
+        if not (self.mass > 0.0 and math.isfinite(self.mass)):
+            raise ValueError(f"mass must be positive and finite, got {self.mass} kg")
+        object.__setattr__(self, "com_in_body", np.asarray(self.com_in_body, dtype=float))
+        object.__setattr__(
+            self, "inertia_about_com", np.asarray(self.inertia_about_com, dtype=float)
+        )
+
+    def combined_with(self, other: MassProperties) -> MassProperties:
+        """The rigid union with ``other`` (given in the same body frame).
+
+        Parallel-axis theorem: with total mass ``m = m_1 + m_2``, CoM
+        ``c = (m_1 c_1 + m_2 c_2) / m`` and ``d_k = c_k - c``,
+
+        .. math:: I = \\sum_k I_k + m_k (|d_k|^2 1 - d_k d_k^T)
+        """
+        m = self.mass + other.mass
+        c = (self.mass * self.com_in_body + other.mass * other.com_in_body) / m
+        inertia = np.zeros((3, 3))
+        for part in (self, other):
+            d = part.com_in_body - c
+            inertia += part.inertia_about_com + part.mass * (
+                np.dot(d, d) * np.eye(3) - np.outer(d, d)
+            )
+        return MassProperties(m, c, inertia)
+
+    def scaled(self, factor: float) -> MassProperties:
+        """Same shape, mass and inertia times ``factor`` (fault injection)."""
+        return MassProperties(self.mass * factor, self.com_in_body, self.inertia_about_com * factor)
+
+
+def compute_mass_matrix(props: MassProperties, R: Array, out: Array | None = None) -> Array:
+    """Spatial inertia ``M(R)`` about the body origin, in world (6x6) [kg, kg m, kg m^2].
+
+    See the module docstring for the block form.
+    """
+    M = np.zeros((6, 6)) if out is None else out
+    m = props.mass
+    c = R @ props.com_in_body
+    C = _skew(c)
+    M[:3, :3] = m * np.eye(3)
+    M[:3, 3:] = -m * C
+    M[3:, :3] = m * C
+    M[3:, 3:] = R @ props.inertia_about_com @ R.T - m * (C @ C)
+    return M
+
+
+def compute_bias_wrench(props: MassProperties, R: Array, omega: Array) -> Array:
+    """Velocity-product wrench ``b(R, omega)`` of the module docstring (6,) [N, N m]."""
+    m = props.mass
+    c = R @ props.com_in_body
+    centripetal = cross3(omega, cross3(omega, c))
+    inertia_world = R @ props.inertia_about_com @ R.T
+    out = np.empty(6)
+    out[:3] = m * centripetal
+    out[3:] = cross3(omega, inertia_world @ omega) + m * cross3(c, centripetal)
+    return out
+
+
+def compute_gravity_wrench(props: MassProperties, R: Array, gravity: float = GRAVITY) -> Array:
+    """Weight as a wrench about the body origin in world: ``[m g; c x m g]`` (6,) [N, N m]."""
+    force = np.array([0.0, 0.0, -props.mass * gravity])
+    out = np.empty(6)
+    out[:3] = force
+    out[3:] = cross3(R @ props.com_in_body, force)
+    return out
+
+
+def compute_acceleration(
+    props: MassProperties, R: Array, twist_in_world: ArrayLike, wrench_in_world: ArrayLike
+) -> Array:
+    """Newton-Euler forward dynamics ``dxi/dt = M^-1 (w - b)`` (6,) [m/s^2, rad/s^2].
+
+    Args:
+        props: mass properties.
+        R: body-to-world rotation.
+        twist_in_world: ``[v_O; omega]`` [m/s, rad/s].
+        wrench_in_world: applied ``[force; moment about O]`` [N, N m], gravity included
+            by the caller if wanted.
+
+    Returns:
+        ``[a_O; alpha]``: classical acceleration of the body origin and angular
+        acceleration, in world.
+    """
+    xi = np.asarray(twist_in_world, dtype=float)
+    w = np.asarray(wrench_in_world, dtype=float)
+    M = compute_mass_matrix(props, R)
+    return np.linalg.solve(M, w - compute_bias_wrench(props, R, xi[3:]))
+
+
+def compute_acceleration_pinocchio(
+    props: MassProperties,
+    R: Array,
+    position_in_world: ArrayLike,
+    twist_in_world: ArrayLike,
+    wrench_in_world: ArrayLike,
+) -> Array:
+    """The same as :func:`compute_acceleration`, through pinocchio's ABA.
+
+    Pinocchio's free-flyer velocity and acceleration are in the LOCAL (body)
+    frame and ``ddq`` is the derivative of the local twist, so the conversion is
+    ``a_O = R (ddq_lin + omega_b x v_b)``, ``alpha = R ddq_ang``; the external
+    wrench is given to ABA in the local frame too. Used to validate the
+    hand-written Newton-Euler and in the benchmark.
+    """
+    import pinocchio as pin
+
+    model = pin.Model()
+    model.gravity = pin.Motion.Zero()
+    joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "body")
+    model.appendBodyToJoint(
+        joint,
+        pin.Inertia(props.mass, props.com_in_body, props.inertia_about_com),
+        pin.SE3.Identity(),
+    )
+    data = model.createData()
+    from cubix_mission.spatial import quat_xyzw_from_matrix
+
+    xi = np.asarray(twist_in_world, dtype=float)
+    w = np.asarray(wrench_in_world, dtype=float)
+    q = np.concatenate([np.asarray(position_in_world, dtype=float), quat_xyzw_from_matrix(R)])
+    v_b, omega_b = R.T @ xi[:3], R.T @ xi[3:]
+    fext = pin.StdVec_Force()
+    fext.append(pin.Force.Zero())
+    fext.append(pin.Force(R.T @ w[:3], R.T @ w[3:]))
+    ddq = pin.aba(model, data, q, np.concatenate([v_b, omega_b]), np.zeros(6), fext)
+    return np.concatenate([R @ (ddq[:3] + cross3(omega_b, v_b)), R @ ddq[3:]])
+
+
+def rotate_by_world_rotation_vector(R: Array, rotation_vector_in_world: Array) -> Array:
+    """``exp([phi]) R``, re-orthonormalised: the SO(3) drift of one step.
+
+    Rodrigues' formula for ``exp``; the product is projected back onto SO(3)
+    with one Newton step of the polar decomposition, ``R <- 1.5 R - 0.5 R R^T R``,
+    which removes the ~1e-16 per-step error before it accumulates.
+    """
+    phi = rotation_vector_in_world
+    angle = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
+    K = _skew(phi)
+    if angle < 1e-8:
+        E = np.eye(3) + K + 0.5 * (K @ K)
+    else:
+        E = (
+            np.eye(3)
+            + (math.sin(angle) / angle) * K
+            + ((1.0 - math.cos(angle)) / (angle * angle)) * (K @ K)
+        )
+    Rn = E @ R
+    return 1.5 * Rn - 0.5 * (Rn @ Rn.T @ Rn)

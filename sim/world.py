@@ -1,0 +1,478 @@
+"""The simulated world: body, wires, winches, contact and sensors, and its clock.
+
+:class:`SimWorld` is the :class:`cubix_mission.interfaces.Clock` of a simulated
+run: ``sleep_until(t)`` advances the physics in fixed steps of ``dt``.
+
+Integrator (one step of size ``h = dt / substeps``). The generalized velocity
+``x = [xi; dL0/dt]`` (body twist, then the ``m`` drum rates) is kept at half
+steps (Stoermer-Verlet / leapfrog); positions at whole steps:
+
+.. math::
+
+    (M + h D)\\,(x_{n+1/2} - x_{n-1/2}) = h\\, F(q_n, x_{n-1/2}), \\qquad
+    q_{n+1} = q_n \\oplus h\\, x_{n+1/2}
+
+``M`` is the body's spatial inertia about its centre (:mod:`sim.body`) with the
+drums' reflected inertias on the diagonal, ``F`` all forces (gravity, wires,
+motors, friction, contact, aerodynamic damping, gyroscopic terms) and ``D`` the
+velocity derivative of their dissipative part (wire damping ``c_i g_i g_i^T``,
+contact normal damping and friction, drum friction and back-EMF, air). The
+stiff springs are explicit and the dampers implicit (backward Euler), so:
+
+- without damping the step is the symplectic leapfrog: energy oscillates at
+  ``O(h^2)`` without drift, and a constant force is integrated exactly
+  (free fall ``z = z_0 - g t^2 / 2`` to rounding);
+- it is stable while ``omega_max h < 2`` for the stiffest spring mode. The
+  stiffest shipped case (8 wires of 0.3 m, ``EA/L = 1e5`` N/m each, about
+  8e3 N m/rad on ``I = 0.05`` kg m^2, or 4 corners on the ground) has
+  ``omega_max h`` about 0.4-0.8 at 1 ms; ``substeps`` refines the step;
+- dampers of any size are unconditionally stable (the ground's 2 kN s/m per
+  corner has ``c h / I`` > 2 about a horizontal axis: explicit would diverge).
+
+Rotation is drifted on SO(3) with the exponential map and re-orthonormalised
+(:func:`sim.body.rotate_by_world_rotation_vector`). A one-way element (wire,
+contact normal) whose implicit damping would make its force negative is
+dropped and the step re-solved; so are drums hitting an end stop, which are
+then held at the stop. The first step is a half kick ``h/2`` (leapfrog start).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from cubix_mission.environment import Environment, Payload
+from cubix_mission.robot import Robot, WinchParams
+from cubix_mission.spatial import matrix_from_rpy, quat_xyzw_from_matrix, transform_from
+from sim.body import GRAVITY, MassProperties, compute_mass_matrix
+from sim.contact import ContactModel, FreeBox, Surfaces, box_corners
+from sim.integrator import Integrator
+from sim.sensors import (
+    STREAM_CURRENT,
+    STREAM_ODOMETRY,
+    CurrentSensor,
+    Encoders,
+    Odometry,
+    OdometryConfig,
+    sensor_rng,
+)
+from sim.winches import WinchBank
+from sim.wires import SimError, WireSet
+
+__all__ = ["ModelScale", "SimWorld"]
+
+Array = NDArray[np.float64]
+
+#: A contact surface must be free this long before a new touch is an onset event [s].
+CONTACT_DEBOUNCE = 0.05
+
+
+@dataclass
+class ModelScale:
+    """Fault-injection factors the world applies every step (1 = nominal).
+
+    Attributes:
+        mass: body mass and inertia factor.
+        winch_friction: (m,) factor on each drum's Coulomb and viscous friction.
+        winch_efficiency: (m,) factor on each drum's ``mu_p mu_G``.
+        contact_friction: factor on the contact friction coefficient.
+        wire_stiffness: factor on ``EA``.
+    """
+
+    num_winches: int
+    mass: float = 1.0
+    winch_friction: np.ndarray = field(default=None)  # type: ignore[assignment]
+    winch_efficiency: np.ndarray = field(default=None)  # type: ignore[assignment]
+    contact_friction: float = 1.0
+    wire_stiffness: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.winch_friction is None:
+            self.winch_friction = np.ones(self.num_winches)
+        if self.winch_efficiency is None:
+            self.winch_efficiency = np.ones(self.num_winches)
+
+
+class SimWorld:
+    """A CubiX body in an environment, with physics, sensors and a clock.
+
+    Args:
+        robot: the robot description (the controller's model).
+        environment: ground, platforms, payloads (frames, trees and pillars only
+            provide anchor points; they are not obstacles here).
+        seed: run seed; every sensor noise stream derives from it.
+        dt: physics and clock step [s].
+        start_position: body centre at t = 0 [m, world]; default: resting on the
+            ground below the origin.
+        start_rpy: body orientation at t = 0 [rad].
+        true_winch: winch parameters of the physics if they differ from
+            ``robot.winch`` (model mismatch on purpose).
+        substeps: integration substeps per ``dt``.
+        odometry: tracking-camera parameters.
+        current_noise: 1-sigma current measurement noise [A].
+        aero_linear_damping: air drag on the CoM velocity [N s/m].
+        aero_angular_damping: air drag on the angular velocity [N m s].
+        friction_band: Coulomb regularisation of drums and contacts [m/s].
+        encoder_counts_per_rev: motor encoder resolution.
+        initial_payout: paid-out length of every (unattached) wire at t = 0 [m].
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        environment: Environment,
+        *,
+        seed: int = 0,
+        dt: float = 0.001,
+        start_position: ArrayLike | None = None,
+        start_rpy: ArrayLike = (0.0, 0.0, 0.0),
+        true_winch: WinchParams | None = None,
+        substeps: int = 1,
+        odometry: OdometryConfig | None = None,
+        current_noise: float = 0.005,
+        aero_linear_damping: float = 0.05,
+        aero_angular_damping: float = 0.005,
+        friction_band: float = 1e-3,
+        encoder_counts_per_rev: int = 4096,
+        initial_payout: float = 0.05,
+    ) -> None:
+        if not (dt > 0.0 and math.isfinite(dt)):
+            raise SimError(f"dt must be a positive number of seconds, got {dt!r}")
+        if not (isinstance(substeps, int) and substeps >= 1):
+            raise SimError(f"substeps must be an integer >= 1, got {substeps!r}")
+        self.robot, self.environment = robot, environment
+        self.seed, self.dt, self.substeps = int(seed), float(dt), substeps
+        self.gravity = GRAVITY
+        self.aero_linear_damping = float(aero_linear_damping)
+        self.aero_angular_damping = float(aero_angular_damping)
+        m = robot.num_winches
+        self.num_winches = m
+        winch = true_winch if true_winch is not None else robot.winch
+        self.wire_capacity = winch.wire_capacity
+        if not 0.0 <= initial_payout <= winch.wire_capacity:
+            raise SimError(
+                f"initial_payout {initial_payout} m outside [0, {winch.wire_capacity}] m"
+            )
+        self.wires = WireSet(robot.exit_points_in_body, robot.wire)
+        self.winches = WinchBank(winch, robot.winch, m, friction_band=friction_band)
+        self.surfaces = Surfaces(environment)
+        self.contact = ContactModel(self.surfaces, friction_band=friction_band)
+        self.model_scale = ModelScale(m)
+        self._body_props = MassProperties(robot.mass, robot.com_in_body, robot.inertia_about_com)
+        self._hooked: Payload | None = None
+        self._applied_mass_scale = 1.0
+        self._props = self._body_props
+        self._robot_corners = robot.corners_in_body
+        self.contact_points_in_body = self._robot_corners
+        # state
+        R0 = matrix_from_rpy(np.asarray(start_rpy, dtype=float))
+        if start_position is None:
+            lowest = float(np.min(self._robot_corners @ R0.T, axis=0)[2])
+            start_position = (0.0, 0.0, environment.ground.height - lowest)
+        self.rotation = R0
+        self.position = np.array(start_position, dtype=float)
+        if self.position.shape != (3,) or not np.all(np.isfinite(self.position)):
+            raise SimError(f"start_position must be 3 finite numbers [m], got {start_position!r}")
+        n = 6 + m
+        self._x = np.zeros(n)  # generalized velocity at the last half step
+        self._x_now = np.zeros(n)  # estimate at the current whole step
+        self.L0 = np.full(m, float(initial_payout))
+        self._L0_previous = self.L0.copy()
+        self._k = 0
+        self._now = 0.0
+        self._first_kick = True
+        self._mass = np.zeros((n, n))
+        self._stops = np.zeros(m, dtype=bool)
+        self._contact_last = np.full(len(self.surfaces.names), -np.inf)
+        self._touching = np.zeros(len(self.surfaces.names), dtype=bool)
+        self.contact_normal_forces = np.zeros(0)
+        self.events: list[dict[str, Any]] = []
+        self.payloads: dict[str, FreeBox] = {}
+        for p in environment.payloads:
+            box = FreeBox(p.name, p.size, p.position)
+            box.settle(self.surfaces)
+            self.payloads[p.name] = box
+        # sensors
+        self.odometry_config = odometry if odometry is not None else OdometryConfig()
+        T_cam_body = robot.transform_camera_to_body
+        self.transform_odom_to_world = self.transform_body_to_world @ T_cam_body
+        self.odometry = Odometry(
+            self.odometry_config,
+            T_cam_body,
+            self.transform_odom_to_world,
+            sensor_rng(self.seed, STREAM_ODOMETRY),
+        )
+        steps = 1.0 / (self.odometry_config.rate_hz * self.dt)
+        self._odometry_every = max(1, round(steps))
+        self.encoders = Encoders(robot.winch, encoder_counts_per_rev)
+        self.current_sensor = CurrentSensor(current_noise, sensor_rng(self.seed, STREAM_CURRENT))
+        self._integrator = Integrator(self)
+        self.odometry.sample(
+            0.0, self.rotation, self.position, self._x[:3], self._x[3:6], delayed=False
+        )
+
+    # ----------------------------------------------------------------- clock
+    def now(self) -> float:
+        """Simulated time [s] (a whole number of steps)."""
+        return self._now
+
+    def sleep_until(self, t: float) -> None:
+        """Advance the physics in steps of ``dt`` until ``now() >= t`` (no more).
+
+        A target within 1e-6 ``dt`` of a step boundary counts as that boundary
+        (so float noise in ``t`` never costs an extra step); ``now()`` then
+        reports ``t``. Targets in the past do nothing.
+        """
+        target = int(math.ceil(t / self.dt - 1e-6))
+        while self._k < target:
+            self.step()
+        if self._now < t:
+            self._now = float(t)
+
+    def step(self) -> None:
+        """Advance one ``dt``: physics (``substeps``), events, sensor sampling."""
+        self._L0_previous[:] = self.L0
+        self._apply_model_scale()
+        h = self.dt / self.substeps
+        t0 = self._k * self.dt
+        for j in range(self.substeps):
+            self._substep(h, t0 + (j + 1) * h)
+        self._k += 1
+        self._now = self._k * self.dt
+        if self._k % self._odometry_every == 0:
+            x = self._x_now
+            self.odometry.sample(self._now, self.rotation, self.position, x[:3], x[3:6])
+
+    # ------------------------------------------------------------- physics
+    def _apply_model_scale(self) -> None:
+        s = self.model_scale
+        self.wires.stiffness_scale = s.wire_stiffness
+        self.winches.friction_scale[:] = s.winch_friction
+        self.winches.efficiency_scale[:] = s.winch_efficiency
+        self.contact.friction_scale = s.contact_friction
+        if s.mass != self._applied_mass_scale:
+            self._applied_mass_scale = s.mass
+            self._update_mass_properties()
+
+    def _update_mass_properties(self) -> None:
+        props = self._body_props.scaled(self._applied_mass_scale)
+        if self._hooked is not None:
+            p = self._hooked
+            props = props.combined_with(
+                MassProperties(p.mass, p.hook_offset_in_body, p.inertia_about_com)
+            )
+        self._props = props
+
+    def _substep(self, h: float, t: float) -> None:
+        self._integrator.step(h)
+        for i in self.wires.break_overloaded():
+            self._event(t, "wire_break", winch=i, tension=float(self.wires.tensions[i]))
+        for i in np.flatnonzero(self._integrator.stop_reached):
+            kind = "end_of_wire" if self.L0[i] >= self.wire_capacity else "wire_fully_wound"
+            self._event(t, kind, winch=int(i), length=float(self.L0[i]))
+        contact = self._integrator.contact
+        touching = np.zeros_like(self._touching)
+        if contact is not None:
+            touching[np.unique(contact.surfaces)] = True
+        onset = touching & ~self._touching & (t - self._contact_last >= CONTACT_DEBOUNCE)
+        for s in np.flatnonzero(onset):
+            self._event(t, "contact_onset", surface=self.surfaces.names[int(s)])
+        self._contact_last[touching] = t
+        self._touching = touching
+        for box in self.payloads.values():
+            box.step(h, self.surfaces, self.gravity)
+
+    def _event(self, t: float, kind: str, **fields: Any) -> None:
+        self.events.append({"t": round(t, 9), "kind": kind, **fields})
+
+    # --------------------------------------------------------------- wires
+    def attach_wire(self, winch: int, anchor_in_world: ArrayLike, slack: float = 0.02) -> None:
+        """Tie wire ``winch`` to a point: ``L0`` = current distance + ``slack``.
+
+        Args:
+            winch: winch index.
+            anchor_in_world: anchor [m, world].
+            slack: extra free length [m] (the wire starts just slack; negative
+                values tie it pre-stretched).
+
+        Raises:
+            SimError: bad index or point, a broken wire, or the anchor out of
+                reach of the wire on the drum.
+        """
+        i = self.wires.check_winch(winch)
+        distance = self.wires.distance(i, self.rotation, self.position, anchor_in_world)
+        length = distance + float(slack)
+        if not 0.0 < length <= self.wire_capacity:
+            raise SimError(
+                f"cannot attach wire {i}: it needs {length:.3f} m of free wire (distance "
+                f"{distance:.3f} m + slack {slack} m) but the drum holds 0..{self.wire_capacity} m"
+            )
+        self.wires.attach(i, anchor_in_world)
+        self.L0[i] = length
+        self._L0_previous[i] = length
+        self._x[6 + i] = 0.0
+        self._x_now[6 + i] = 0.0
+        self._event(self._now, "wire_attached", winch=i, length=length)
+
+    def detach_wire(self, winch: int) -> None:
+        """Untie wire ``winch`` (it keeps its paid-out length)."""
+        i = self.wires.check_winch(winch)
+        self.wires.detach(i)
+        self._event(self._now, "wire_detached", winch=i)
+
+    def move_anchor(
+        self, winch: int, anchor_in_world: ArrayLike, velocity_in_world: ArrayLike = (0, 0, 0)
+    ) -> None:
+        """Move an attached wire's anchor (drone carrying the end, wrap point) [m, m/s]."""
+        self.wires.move_anchor(winch, anchor_in_world, velocity_in_world)
+
+    def set_winch_command(self, currents: Array, modes: Array, payout_tension: float) -> None:
+        """Winch command (validated by :class:`sim.robot.SimRobot`); acts from the next step."""
+        self.winches.set_command(currents, modes, payout_tension)
+
+    # ------------------------------------------------------------ payloads
+    @property
+    def hooked_payload(self) -> str | None:
+        """Name of the hooked payload, if any."""
+        return None if self._hooked is None else self._hooked.name
+
+    def attach_payload(self, name: str, max_distance: float = 0.05) -> None:
+        """Hook payload ``name``: its mass and inertia join the body.
+
+        The box is rigidly attached at ``hook_offset_in_body`` (axes along the
+        body's), its corners become contact points, and the joint motion keeps
+        the total momentum (the box was at rest).
+
+        Raises:
+            SimError: unknown name, something already hooked, or the box farther
+                than ``max_distance`` [m] from the hook point.
+        """
+        if self._hooked is not None:
+            raise SimError(f"cannot hook {name!r}: {self._hooked.name!r} is already hooked")
+        if name not in self.payloads:
+            raise SimError(
+                f"unknown payload {name!r}; free payloads: {sorted(self.payloads) or 'none'}"
+            )
+        payload = self.environment.payload(name)
+        hook = self.rotation @ payload.hook_offset_in_body + self.position
+        distance = float(np.linalg.norm(self.payloads[name].position - hook))
+        if distance > max_distance:
+            raise SimError(
+                f"cannot hook {name!r}: the box centre is {distance:.3f} m from the hook point "
+                f"(at most {max_distance} m); move the body over it first"
+            )
+        M_old = compute_mass_matrix(self._props, self.rotation)
+        del self.payloads[name]
+        self._hooked = payload
+        self._update_mass_properties()
+        self.contact_points_in_body = np.vstack(
+            [self._robot_corners, box_corners(payload.size, payload.hook_offset_in_body)]
+        )
+        M_new = compute_mass_matrix(self._props, self.rotation)
+        for x in (self._x, self._x_now):
+            x[:6] = np.linalg.solve(M_new, M_old @ x[:6])
+        self._event(self._now, "payload_hooked", payload=name)
+
+    def release_payload(self) -> str:
+        """Let the hooked payload go; returns its name. It drops onto the surface below.
+
+        Raises:
+            SimError: nothing is hooked.
+        """
+        if self._hooked is None:
+            raise SimError("release_payload: no payload is hooked")
+        payload = self._hooked
+        pose = self.transform_body_to_world @ transform_from(np.eye(3), payload.hook_offset_in_body)
+        self.payloads[payload.name] = FreeBox.released(payload.name, payload.size, pose)
+        self._hooked = None
+        self._update_mass_properties()
+        self.contact_points_in_body = self._robot_corners
+        self._event(self._now, "payload_released", payload=payload.name)
+        return payload.name
+
+    def payload_pose(self, name: str) -> Array:
+        """``transform_payload_to_world`` (4x4) of a hooked or free payload.
+
+        Raises:
+            SimError: unknown payload.
+        """
+        if self._hooked is not None and self._hooked.name == name:
+            return self.transform_body_to_world @ transform_from(
+                np.eye(3), self._hooked.hook_offset_in_body
+            )
+        if name not in self.payloads:
+            names = sorted([*self.payloads, *([self._hooked.name] if self._hooked else [])])
+            raise SimError(f"unknown payload {name!r}; payloads: {names or 'none'}")
+        box = self.payloads[name]
+        return transform_from(box.rotation, box.position)
+
+    # ----------------------------------------------------------- state out
+    @property
+    def transform_body_to_world(self) -> Array:
+        """True body pose (4x4)."""
+        return transform_from(self.rotation, self.position)
+
+    @property
+    def twist_in_world(self) -> Array:
+        """True body twist ``[v; omega]`` at the current step [m/s, rad/s]."""
+        return self._x_now[:6].copy()
+
+    @property
+    def paid_out_rates(self) -> Array:
+        """True drum rates ``dL0/dt`` at the current step [m/s]."""
+        return self._x_now[6:].copy()
+
+    @property
+    def mass_properties(self) -> MassProperties:
+        """Mass properties of the body (with a hooked payload) as simulated."""
+        return self._props
+
+    def encoder_readings(self) -> tuple[Array, Array]:
+        """Encoder paid-out lengths [m] and rates [m/s]."""
+        return self.encoders.measure(self.L0, self._L0_previous, self.dt)
+
+    def truth(self) -> dict[str, Any]:
+        """Ground truth of this step as JSON-ready plain data (the ``/sim/truth`` topic)."""
+        wires = self.wires
+        x = self._x_now
+        payloads = {
+            name: {
+                "position_in_world": box.position.tolist(),
+                "quat_xyzw": quat_xyzw_from_matrix(box.rotation).tolist(),
+                "hooked": False,
+            }
+            for name, box in self.payloads.items()
+        }
+        if self._hooked is not None:
+            T = self.payload_pose(self._hooked.name)
+            payloads[self._hooked.name] = {
+                "position_in_world": T[:3, 3].tolist(),
+                "quat_xyzw": quat_xyzw_from_matrix(T[:3, :3]).tolist(),
+                "hooked": True,
+            }
+        exits = self.rotation @ self.robot.exit_points_in_body.T
+        return {
+            "t": self._now,
+            "position_in_world": self.position.tolist(),
+            "quat_xyzw": quat_xyzw_from_matrix(self.rotation).tolist(),
+            "linear_velocity_in_world": x[:3].tolist(),
+            "angular_velocity_in_world": x[3:6].tolist(),
+            "tensions": wires.tensions.tolist(),
+            "unstretched_lengths": self.L0.tolist(),
+            "paid_out_rates": x[6:].tolist(),
+            "winch_currents": self.winches.currents.tolist(),
+            "winch_modes": [int(v) for v in self.winches.modes],
+            "attached": [bool(v) for v in wires.attached],
+            "broken": [bool(v) for v in wires.broken],
+            "anchors_in_world": [
+                wires.anchors_in_world[i].tolist() if wires.attached[i] else None
+                for i in range(self.num_winches)
+            ],
+            "exit_points_in_world": (exits.T + self.position).tolist(),
+            "contact_forces": self._integrator.contact_normal_forces.tolist(),
+            "payloads": payloads,
+        }
