@@ -215,10 +215,9 @@ def _static_entities(t: float, environment: Environment) -> list[dict]:
     ground = environment.ground.height
     out = []
     xy = [np.zeros(2)]
-    for owner in (*environment.trees, *environment.pillars):
-        xy.append(np.asarray(owner.position[:2], dtype=float))
-    for owner in (*environment.frames, *environment.platforms):
-        xy.append(np.asarray((owner.origin if hasattr(owner, "origin") else owner.center)[:2]))
+    xy += [np.asarray(o.position[:2], float) for o in (*environment.trees, *environment.pillars)]
+    xy += [np.asarray(f.origin[:2], float) for f in environment.frames]
+    xy += [np.asarray(p.center[:2], float) for p in environment.platforms]
     extent = 2.0 * (float(np.max(np.abs(xy))) + 2.0)
     out.append(
         _entity(

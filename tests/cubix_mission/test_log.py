@@ -527,6 +527,7 @@ def test_sigkill_loses_at_most_the_flush_period_of_run_time(tmp_path):
     reader, seen, _ = _run_and_kill(tmp_path, rate, 1.0 / rate, kill_after_s=1.2)
     got = reader.read_topic("/cubix/state")
     assert reader.truncated and reader.metadata()["seed"] == 1
+    assert got, "nothing was recovered from the killed writer"
     n = len(got)
     assert [t for t, _ in got] == pytest.approx([i / rate for i in range(n)], abs=1e-9)
     assert [m["position"][2] for _, m in got] == pytest.approx([i * 1e-3 for i in range(n)])

@@ -248,6 +248,10 @@ def test_environment_geometry():
     assert _xyz(black["pose"]["position"])[1:] == pytest.approx([1.1, 2.6])
     assert black["size"]["y"] == pytest.approx(0.12) and black["color"]["r"] == 0.0
 
+    ground = _entity(msg, "ground")["cubes"][0]
+    assert ground["pose"]["position"]["z"] == pytest.approx(ENV.ground.height, abs=1e-3)
+    assert min(ground["size"]["x"], ground["size"]["y"]) / 2 > 3.0 + 0.35  # covers the pillar
+
     table = _entity(msg, "platform/table")["cubes"][0]
     top = table["pose"]["position"]["z"] + 0.5 * table["size"]["z"]
     assert top == pytest.approx(0.8)
