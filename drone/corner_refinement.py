@@ -1,0 +1,135 @@
+"""Tag corner refinement by straight-edge fitting (refinement ``"edges"``).
+
+aruco's SUBPIX refinement runs ``cv2.cornerSubPix`` on each corner. For the
+L-shaped outer corner of a tag (a black square on a white quiet zone) that
+estimate is biased along the corner's bisector, towards the inside, by an
+amount that grows with blur: 0.1-0.4 px on the simulator's images, which
+makes the tag look smaller and its distance ~0.5-1 % too long (see
+docs/apriltag.md). The AprilTag library avoids this by fitting lines to the
+tag's sides; :func:`refine_corners_by_edges` does the same, starting from the
+SUBPIX corners, at a small fraction of the APRILTAG refinement's cost.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from drone.camera_model import CameraIntrinsics
+
+__all__ = ["refine_corners_by_edges"]
+
+
+def _line_intersection(p, d, q, e) -> np.ndarray | None:
+    """Intersection of the lines p + a d and q + b e, None when (near) parallel."""
+    det = d[0] * (-e[1]) - d[1] * (-e[0])
+    if abs(det) < 1e-9:
+        return None
+    a = ((q[0] - p[0]) * (-e[1]) - (q[1] - p[1]) * (-e[0])) / det
+    return p + a * d
+
+
+def refine_corners_by_edges(
+    grey: np.ndarray, corners: np.ndarray, intrinsics: CameraIntrinsics, passes: int = 2
+) -> np.ndarray:
+    """Refine tag corners as intersections of lines fitted to the tag's four edges.
+
+    ``cornerSubPix`` locates an L-shaped corner (black square on white) with a
+    bias along the corner's bisector that grows with blur (0.1-0.4 px here,
+    see docs/apriltag.md). Straight edges have no such bias: along the normal
+    of each side, at points away from the corners, the edge is where the
+    intensity crosses half-way between the black border (inside) and the
+    white quiet zone (outside); a symmetric blur leaves that crossing in
+    place. Each side gets a Huber line fit through its edge points, and each
+    corner is the intersection of its two sides. The profile reaches
+    ``0.45`` of a cell across the edge (clipped to [0.75, 4] px) so it stays
+    inside the one-cell border and quiet zone. With lens distortion, edge
+    points are undistorted before the fit and corners distorted back.
+
+    Args:
+        grey: the image (uint8).
+        corners: (4, 2) initial corners [px], aruco's order (clockwise).
+        intrinsics: camera intrinsics.
+        passes: re-centre the profiles on the refined edges this many times.
+
+    Returns:
+        (4, 2) refined corners [px]; the input corners when a side is too short
+        (< 8 px) or too few edge points are found.
+    """
+    corners = np.asarray(corners, dtype=np.float64).reshape(4, 2)
+    K, dist = intrinsics.camera_matrix, intrinsics.dist_coeffs
+    # Work on a float patch around the tag (profiles sample at most ~8 px outside).
+    u0 = max(int(np.floor(corners[:, 0].min())) - 10, 0)
+    v0 = max(int(np.floor(corners[:, 1].min())) - 10, 0)
+    u1 = min(int(np.ceil(corners[:, 0].max())) + 11, grey.shape[1])
+    v1 = min(int(np.ceil(corners[:, 1].max())) + 11, grey.shape[0])
+    patch = grey[v0:v1, u0:u1].astype(np.float32)
+    origin = np.array([u0, v0], dtype=np.float64)
+    current = corners
+    for _ in range(passes):
+        lines = []
+        for i in range(4):
+            a, b = current[i], current[(i + 1) % 4]
+            length = float(np.linalg.norm(b - a))
+            if length < 8.0:
+                return corners
+            d = (b - a) / length
+            outward = np.array([d[1], -d[0]])  # interior is on the right in image coordinates
+            c, e = current[(i + 2) % 4], current[(i + 3) % 4]
+            # Distance from this side's midpoint to the opposite side: 8 cells.
+            m, w = 0.5 * (a + b) - c, e - c
+            across = abs(w[0] * m[1] - w[1] * m[0]) / max(float(np.linalg.norm(w)), 1e-9)
+            reach = float(np.clip(0.45 * across / 8.0, 0.75, 4.0))
+            trim = min(0.3, (reach + 1.5) / length)
+            count = int(np.clip(length / 1.5, 6, 60))
+            along = np.linspace(trim, 1.0 - trim, count)
+            offsets = np.linspace(-reach, reach, int(np.ceil(2 * reach / 0.25)) + 1)
+            base = a + along[:, None] * (b - a)
+            samples = base[:, None, :] + offsets[None, :, None] * outward
+            profile = cv2.remap(
+                patch,
+                (samples[..., 0] - origin[0]).astype(np.float32),
+                (samples[..., 1] - origin[1]).astype(np.float32),
+                cv2.INTER_LINEAR,
+                borderMode=cv2.BORDER_REPLICATE,
+            ).astype(np.float64)
+            low, high = profile[:, :1], profile[:, -1:]
+            level = profile - 0.5 * (low + high)
+            crossing = (level[:, :-1] < 0.0) & (level[:, 1:] >= 0.0)
+            centre = np.abs(np.arange(len(offsets) - 1) - 0.5 * (len(offsets) - 2))
+            cost = np.where(crossing, centre, np.inf)
+            k = np.argmin(cost, axis=1)
+            rows = np.arange(count)
+            good = np.isfinite(cost[rows, k]) & ((high - low)[:, 0] > 20.0)
+            if good.sum() < 4:
+                return corners
+            k, rows = k[good], rows[good]
+            l0, l1 = level[rows, k], level[rows, k + 1]
+            frac = l0 / (l0 - l1)
+            step = offsets[1] - offsets[0]
+            edge_offset = offsets[k] + frac * step
+            points = base[rows] + edge_offset[:, None] * outward
+            if intrinsics.has_distortion:
+                points = cv2.undistortPoints(points.reshape(-1, 1, 2), K, dist, P=K).reshape(-1, 2)
+            vx, vy, x0, y0 = cv2.fitLine(
+                points.astype(np.float32), cv2.DIST_HUBER, 0, 0.01, 0.01
+            ).reshape(4)
+            lines.append((np.array([x0, y0], float), np.array([vx, vy], float)))
+        refined = []
+        for i in range(4):
+            p, d = lines[(i - 1) % 4]
+            q, e = lines[i]
+            x = _line_intersection(p, d, q, e)
+            if x is None:
+                return corners
+            refined.append(x)
+        refined = np.array(refined)
+        if intrinsics.has_distortion:
+            normalised = cv2.undistortPoints(refined.reshape(-1, 1, 2), K, None).reshape(-1, 2)
+            object_points = np.column_stack([normalised, np.ones(4)])
+            refined, _ = cv2.projectPoints(object_points, np.zeros(3), np.zeros(3), K, dist)
+            refined = refined.reshape(4, 2)
+        if np.max(np.linalg.norm(refined - corners, axis=1)) > 3.0:
+            return corners  # the fit wandered off: keep aruco's corners
+        current = refined
+    return current
