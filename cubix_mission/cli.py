@@ -1,24 +1,183 @@
-"""The ``cubix-mission`` command (composition root)."""
+"""The ``cubix-mission`` command (composition root).
+
+Subcommands:
+
+- ``run MISSION [--log PATH] [--seed N]``: check and execute a mission on its
+  backend (the simulator by default), logging to MCAP.
+- ``check MISSION``: load and validate a mission file without running it.
+
+Exit codes: 0 success, 1 mission failed, 2 bad input (mission file, options),
+130 stopped by the operator (SIGINT / SIGTERM) after a safe stop.
+"""
 
 from __future__ import annotations
 
 import argparse
+import logging
+import signal
 import sys
+from pathlib import Path
 
 from cubix_mission import __version__
+from cubix_mission.errors import CubixError, LogError, MissionError
+
+log = logging.getLogger("cubix_mission")
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_STOPPED = 0, 1, 2, 130
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cubix-mission", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="cubix-mission",
+        description="Plan, run and review missions of a CubiX cable-driven parallel robot.",
+    )
     parser.add_argument("--version", action="version", version=f"cubix-mission {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    run = sub.add_parser("run", help="execute a mission (simulator by default)")
+    run.add_argument("mission", type=Path, help="mission YAML file")
+    run.add_argument("--log", type=Path, help="MCAP log path (default runs/<mission>-<UTC>.mcap)")
+    run.add_argument("--log-dir", type=Path, default=Path("runs"), help="directory for logs")
+    run.add_argument("--seed", type=int, help="override the mission's seed")
+    run.add_argument("--backend", help="override the mission's backend (default: sim)")
+    run.add_argument("--quiet", action="store_true", help="print only the summary")
+
+    check = sub.add_parser("check", help="validate a mission file")
+    check.add_argument("mission", type=Path, help="mission YAML file")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    parser.parse_args(argv)
-    parser.print_help()
-    return 0
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if args.command is None:
+        parser.print_help()
+        return EXIT_OK
+    try:
+        if args.command == "check":
+            return _check(args)
+        if args.command == "run":
+            return _run(args, argv)
+    except MissionError as e:
+        print(f"error: mission file is invalid\n{e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except CubixError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    parser.error(f"unknown command {args.command}")
+    return EXIT_BAD_INPUT
+
+
+def _check(args) -> int:
+    from cubix_mission.mission.schema import load_mission
+
+    mission = load_mission(args.mission)
+    print(
+        f"{args.mission}: ok ({mission.name}: {len(mission.steps)} steps, "
+        f"{len(mission.wires)} wires, backend {mission.backend})"
+    )
+    return EXIT_OK
+
+
+def _run(args, argv) -> int:
+    from dataclasses import replace
+
+    from cubix_mission.backends import create_backend
+    from cubix_mission.log import RunLogger, default_log_path, run_metadata
+    from cubix_mission.mission.executor import Executor, RunOutcome
+    from cubix_mission.mission.schema import load_mission
+    from cubix_mission.mission.telemetry import Telemetry
+
+    mission = load_mission(args.mission)
+    if args.seed is not None:
+        if args.seed < 0:
+            raise CubixError(f"--seed must be >= 0, got {args.seed}")
+        mission = replace(mission, seed=args.seed)
+    backend_name = args.backend or mission.backend
+    backend, world = create_backend(
+        backend_name,
+        mission.robot,
+        mission.environment,
+        seed=mission.seed,
+        start_position=mission.start.position,
+        start_rpy=mission.start.rpy,
+    )
+    path = args.log or default_log_path(mission.name, args.log_dir)
+    if path.exists():
+        raise LogError(f"log file {path} exists; logs are never overwritten (choose another --log)")
+    metadata = run_metadata(
+        mission_file=str(args.mission),
+        mission_text=mission.text,
+        robot=mission.robot,
+        environment=mission.environment,
+        seed=mission.seed,
+        command_line=["cubix-mission", *(argv if argv is not None else sys.argv[1:])],
+        backend=backend_name,
+        mission_name=mission.name,
+    )
+    logger = RunLogger(path, metadata=metadata)
+    logger.open()
+    truth = getattr(world, "truth", None)
+    executor = Executor(
+        mission, backend, world, site=world, telemetry=Telemetry(logger, mission, truth)
+    )
+    interrupts = {"n": 0}
+
+    def on_signal(signum, frame):
+        interrupts["n"] += 1
+        if interrupts["n"] > 1:
+            logger.close()
+            raise KeyboardInterrupt
+        executor.request_stop(signal.Signals(signum).name)
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    if not args.quiet:
+        print(
+            f"running {mission.name} ({len(mission.steps)} steps) on {backend_name}, "
+            f"seed {mission.seed}; log: {path}",
+            flush=True,
+        )
+    try:
+        result = executor.run()
+    except KeyboardInterrupt:
+        print("stopped at once (second interrupt); log closed", file=sys.stderr)
+        return EXIT_STOPPED
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        logger.close()
+    _print_summary(result, path, quiet=args.quiet)
+    return {
+        RunOutcome.SUCCEEDED: EXIT_OK,
+        RunOutcome.FAILED: EXIT_FAILED,
+        RunOutcome.STOPPED: EXIT_STOPPED,
+    }[result.outcome]
+
+
+def _print_summary(result, path: Path, quiet: bool) -> None:
+    import numpy as np
+
+    if not quiet:
+        for r in result.steps:
+            dur = r["t_end"] - r["t_start"]
+            msg = f"  {r['message']}" if r["message"] else ""
+            print(f"  [{r['status']:>9}] {r['index']:>2} {r['name']:<24} {dur:7.2f} s{msg}")
+        for f in result.faults:
+            print(f"  fault {f.kind} at t={f.t:.2f} s ({f.source}): {f.message}")
+    timing = np.asarray(result.control_step_us) if result.control_step_us else np.zeros(1)
+    rtf = result.duration / result.wall_time if result.wall_time > 0 else float("nan")
+    print(f"{result.outcome.value}: {result.message}")
+    print(
+        f"simulated {result.duration:.1f} s in {result.wall_time:.1f} s wall "
+        f"({rtf:.1f}x real time); control step median {np.median(timing):.0f} us, "
+        f"p99 {np.percentile(timing, 99):.0f} us"
+    )
+    print(f"log: {path}")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,208 @@
+"""Run context: what steps share while a mission runs (state, wires, control mode).
+
+The executor owns one :class:`RunContext`. Steps change it (attach a wire,
+switch to a pose reference or tension targets); :meth:`RunContext.command`
+turns the current mode into a :class:`~cubix_mission.interfaces.WinchCommand`
+with the matching controller.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from cubix_mission.control import DirectTensionController, PoseController
+from cubix_mission.interfaces import Clock, RobotBackend, RobotState, WinchCommand
+from cubix_mission.kinematics import WireLayout
+from cubix_mission.mission.model import Mission, WireSpec
+
+__all__ = ["ControlMode", "Site", "Fault", "RunContext"]
+
+
+class ControlMode(enum.Enum):
+    """What the winches are doing."""
+
+    BRAKE = "brake"  #: all drums held (on the ground, or safe hold)
+    TENSION = "tension"  #: direct tension targets on the attached wires
+    POSE = "pose"  #: pose control along a reference
+
+
+class Site(Protocol):
+    """Physical actions done to the robot by the site: tying wires, hooking payloads.
+
+    On the simulator the world does them; on hardware an operator does
+    (and confirms)."""
+
+    def attach_wire(self, winch: int, anchor_in_world: np.ndarray, slack: float = 0.02) -> None: ...
+
+    def attach_payload(self, name: str, max_distance: float = 0.05) -> None: ...
+
+    def release_payload(self) -> str: ...
+
+
+@dataclass
+class Fault:
+    """One recorded fault (``/mission/fault``)."""
+
+    t: float
+    kind: str
+    source: str
+    severity: str
+    message: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+
+class RunContext:
+    """Mutable state of one run."""
+
+    def __init__(
+        self,
+        mission: Mission,
+        backend: RobotBackend,
+        clock: Clock,
+        site: Site | None,
+    ) -> None:
+        self.mission = mission
+        self.robot = mission.robot
+        self.backend = backend
+        self.clock = clock
+        self.site = site
+        self.state: RobotState | None = None
+        self.attached: dict[str, WireSpec] = {}
+        #: wires confirmed taut by tension_up (monitored for slack / lost anchor)
+        self.taut: set[str] = set()
+        self.mode = ControlMode.BRAKE
+        self.reference: Any = None
+        self.reference_step = ""
+        self.tension_targets: dict[str, float] = {}
+        self.payload: str | None = None
+        self.faults: list[Fault] = []
+        self.pending_faults: list[Fault] = []
+        self.pose_controller: PoseController | None = None
+        self.tension_controller: DirectTensionController | None = None
+        self.last_command: WinchCommand | None = None
+        self.stop_requested: str | None = None
+        self._layout: WireLayout | None = None
+        c = mission.control
+        self.f_min = c.f_min if c.f_min is not None else self.robot.f_min
+        self.f_max = c.f_max if c.f_max is not None else self.robot.f_max
+
+    # -- wires -----------------------------------------------------------------------------
+    @property
+    def layout(self) -> WireLayout:
+        """The attached wires, ordered by winch (cached until a wire changes)."""
+        if self._layout is None:
+            self._layout = self._make_layout()
+        return self._layout
+
+    def _make_layout(self) -> WireLayout:
+        wires = sorted(self.attached.values(), key=lambda w: w.winch)
+        return WireLayout(
+            tuple(w.winch for w in wires),
+            np.array([w.anchor_position for w in wires]).reshape(-1, 3),
+            tuple(w.name for w in wires),
+        )
+
+    def attach(self, wire: WireSpec) -> None:
+        self.attached[wire.name] = wire
+        self._rebuild_controllers()
+
+    def detach(self, name: str) -> None:
+        self.attached.pop(name, None)
+        self.taut.discard(name)
+        self.tension_targets.pop(name, None)
+        self._rebuild_controllers()
+
+    def _rebuild_controllers(self) -> None:
+        self._layout = None
+        c = self.mission.control
+        layout = self.layout
+        self.tension_controller = (
+            DirectTensionController(self.robot, layout, f_min=self.f_min, f_max=self.f_max)
+            if layout.num_wires
+            else None
+        )
+        self.pose_controller = None
+        if layout.num_wires:
+            self.pose_controller = PoseController(
+                self.robot,
+                layout,
+                gains=c.gains,
+                rate_hz=c.rate_hz,
+                feedforward=c.feedforward,
+                f_min=self.f_min,
+                f_max=self.f_max,
+            )
+            if self.payload is not None:
+                self._apply_payload(self.payload)
+
+    # -- payload -----------------------------------------------------------------------------
+    def _apply_payload(self, name: str) -> None:
+        p = self.mission.environment.payload(name)
+        if self.pose_controller is not None:
+            self.pose_controller.set_payload(p.mass, p.hook_offset_in_body, p.inertia_about_com)
+
+    def set_payload(self, name: str | None) -> None:
+        self.payload = name
+        if self.pose_controller is None:
+            return
+        if name is None:
+            self.pose_controller.clear_payload()
+        else:
+            self._apply_payload(name)
+
+    # -- modes ---------------------------------------------------------------------------------
+    def set_tension_targets(self, targets: dict[str, float]) -> None:
+        """Switch to direct tension; wires without a target keep their last tension."""
+        if self.mode is not ControlMode.TENSION:
+            last = self._last_tensions()
+            self.tension_targets = {n: last.get(n, self.f_min) for n in self.attached}
+        self.tension_targets.update(targets)
+        self.mode = ControlMode.TENSION
+
+    def set_pose_reference(self, reference: Any, step: str) -> None:
+        if self.mode is not ControlMode.POSE and self.pose_controller is not None:
+            self.pose_controller.reset()
+        self.reference = reference
+        self.reference_step = step
+        self.mode = ControlMode.POSE
+
+    def brake(self) -> None:
+        self.mode = ControlMode.BRAKE
+
+    def _last_tensions(self) -> dict[str, float]:
+        cmd = self.last_command
+        if cmd is None or "control" not in cmd.info:
+            return {}
+        out = cmd.info["control"]
+        if out.tension_reference is None:
+            return {}
+        names = self.layout.names
+        if len(names) != len(out.tension_reference):
+            return {}
+        return {n: float(f) for n, f in zip(names, out.tension_reference, strict=True)}
+
+    def fault(
+        self, kind: str, source: str, message: str, severity: str = "error", **data: Any
+    ) -> Fault:
+        t = self.clock.now()
+        f = Fault(t, kind, source, severity, message, data)
+        self.faults.append(f)
+        self.pending_faults.append(f)
+        return f
+
+    # -- command -------------------------------------------------------------------------------
+    def command(self, state: RobotState) -> WinchCommand:
+        n = self.robot.num_winches
+        if self.mode is ControlMode.POSE and self.pose_controller is not None:
+            cmd = self.pose_controller.step(state, self.reference)
+        elif self.mode is ControlMode.TENSION and self.tension_controller is not None:
+            targets = [self.tension_targets.get(name, self.f_min) for name in self.layout.names]
+            cmd = self.tension_controller.step(state, targets)
+        else:
+            cmd = WinchCommand.hold(n)
+        self.last_command = cmd
+        return cmd

@@ -1,0 +1,319 @@
+"""Mission executor: sequences the steps, runs the control loop, logs everything.
+
+One tick at the control rate (default 1 kHz): read the backend, update the
+active step, run the safety monitors, compute and send the winch command, log
+(decimated), and ``clock.sleep_until`` the next tick (on the simulator this
+advances physics). Each step has a timeout and an ``on_failure`` policy
+(abort, continue, retry N times). A stop request (SIGINT/SIGTERM) ends the
+current step and puts the robot in its safe state: all drums braked, which
+holds a suspended robot on its wires and keeps a grounded one in place.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cubix_mission.interfaces import Clock, RobotBackend, WinchCommand, WinchMode
+from cubix_mission.mission.context import ControlMode, Fault, RunContext, Site
+from cubix_mission.mission.model import Mission, OnFailure, StepSpec
+from cubix_mission.mission.steps import Step, StepFailure, StepStatus, build_step
+from cubix_mission.mission.telemetry import Telemetry
+from cubix_mission.tension import TensionStatus
+
+__all__ = ["RunOutcome", "RunResult", "Executor"]
+
+log = logging.getLogger(__name__)
+
+_MODE_NAMES = {int(m): m.name.lower() for m in WinchMode}
+
+
+class RunOutcome(enum.Enum):
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    STOPPED = "stopped"  #: interrupted by the operator (SIGINT/SIGTERM)
+
+
+@dataclass
+class RunResult:
+    outcome: RunOutcome
+    message: str
+    duration: float
+    steps: list[dict[str, Any]] = field(default_factory=list)
+    faults: list[Fault] = field(default_factory=list)
+    control_step_us: list[float] = field(default_factory=list)
+    wall_time: float = 0.0
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Runtime monitor thresholds.
+
+    Attributes:
+        residual_force: residual force that counts as "wrench not realised" [N].
+        residual_time: how long it may persist before the step fails [s].
+        length_tolerance: allowed mismatch of a taut wire's encoder length and its
+            geometric length from odometry [m] ...
+        length_tolerance_rel: ... plus this fraction of the length.
+    """
+
+    residual_force: float = 2.0
+    residual_time: float = 0.5
+    length_tolerance: float = 0.05
+    length_tolerance_rel: float = 0.02
+
+
+class Executor:
+    """Runs a :class:`Mission` on a backend.
+
+    Args:
+        mission: the loaded mission.
+        backend: the robot.
+        clock: time source (the simulator world in simulation).
+        site: wire/payload actions (the world in simulation).
+        telemetry: logging sink (None: no log).
+        truth: callable returning ground truth (simulation only) or None.
+    """
+
+    def __init__(
+        self,
+        mission: Mission,
+        backend: RobotBackend,
+        clock: Clock,
+        site: Site | None = None,
+        telemetry: Telemetry | None = None,
+        limits: SafetyLimits | None = None,
+    ) -> None:
+        self.mission = mission
+        self.ctx = RunContext(mission, backend, clock, site)
+        self.telemetry = telemetry
+        self.limits = limits or SafetyLimits()
+        self.dt = 1.0 / mission.control.rate_hz
+        self._residual_since: float | None = None
+        self._ticks_since_wire_check = 0
+        self._wire_check_every = max(1, int(round(mission.control.rate_hz / 100.0)))
+        self._timing: list[float] = []
+
+    def request_stop(self, reason: str) -> None:
+        """Ask the run to stop safely at the next tick (signal-handler safe)."""
+        self.ctx.stop_requested = reason
+
+    # -- main loop -------------------------------------------------------------------------
+    def run(self) -> RunResult:
+        ctx = self.ctx
+        wall0 = time.perf_counter()
+        t0 = ctx.clock.now()
+        ctx.state = ctx.backend.read()
+        self._next_tick = t0
+        records: list[dict[str, Any]] = []
+        outcome, message = RunOutcome.SUCCEEDED, "all steps succeeded"
+        for spec in self.mission.steps:
+            status = self._run_with_policy(spec, records)
+            if ctx.stop_requested:
+                outcome, message = RunOutcome.STOPPED, f"stopped: {ctx.stop_requested}"
+                break
+            if status is StepStatus.FAILED and spec.on_failure is not OnFailure.CONTINUE:
+                outcome = RunOutcome.FAILED
+                message = f"step {spec.name} failed: {records[-1]['message']}"
+                break
+            if ctx.clock.now() - t0 > self.mission.max_duration:
+                ctx.fault(
+                    "mission_timeout",
+                    "executor",
+                    f"mission ran longer than max_duration {self.mission.max_duration} s",
+                )
+                outcome, message = RunOutcome.FAILED, "mission exceeded max_duration"
+                break
+        if outcome is not RunOutcome.SUCCEEDED:
+            self._safe_stop(message)
+        else:
+            # a finished mission keeps its last mode briefly so the log shows the end state
+            self._hold_for(0.2)
+        if any(r["status"] == "failed" for r in records) and outcome is RunOutcome.SUCCEEDED:
+            message = "all required steps succeeded (some failures were allowed to continue)"
+        return RunResult(
+            outcome,
+            message,
+            ctx.clock.now() - t0,
+            records,
+            list(ctx.faults),
+            self._timing,
+            time.perf_counter() - wall0,
+        )
+
+    def _run_with_policy(self, spec: StepSpec, records: list) -> StepStatus:
+        attempts = 1 + (spec.retries if spec.on_failure is OnFailure.RETRY else 0)
+        status = StepStatus.FAILED
+        for attempt in range(1, attempts + 1):
+            status, message, t_begin = self._run_step(spec, attempt)
+            records.append(
+                {
+                    "index": spec.index,
+                    "name": spec.name,
+                    "kind": spec.kind,
+                    "status": status.value,
+                    "message": message,
+                    "attempt": attempt,
+                    "t_start": t_begin,
+                    "t_end": self.ctx.clock.now(),
+                }
+            )
+            if status is StepStatus.SUCCEEDED or self.ctx.stop_requested:
+                break
+            if attempt < attempts:
+                self._step_event(spec, "retrying", message, attempt)
+        return status
+
+    def _run_step(self, spec: StepSpec, attempt: int) -> tuple[StepStatus, str, float]:
+        ctx = self.ctx
+        step = build_step(spec)
+        t_begin = ctx.clock.now()
+        self._step_event(spec, "started", "", attempt)
+        try:
+            step.setup(ctx)
+            step.start(ctx)
+        except StepFailure as e:
+            self._step_event(spec, "failed", str(e), attempt)
+            return StepStatus.FAILED, str(e), t_begin
+        deadline = t_begin + spec.timeout
+        status = StepStatus.RUNNING
+        while status is StepStatus.RUNNING:
+            if ctx.stop_requested:
+                step.message = f"aborted: {ctx.stop_requested}"
+                status = StepStatus.FAILED
+                break
+            status = step.update(ctx)
+            fault = self._tick(step)
+            if status is StepStatus.RUNNING and fault is not None:
+                step.message = fault.message
+                status = StepStatus.FAILED
+            if status is StepStatus.RUNNING and ctx.clock.now() > deadline:
+                step.message = f"timed out after {spec.timeout:.1f} s"
+                ctx.fault("step_timeout", spec.name, step.message)
+                status = StepStatus.FAILED
+        step.stop(ctx)
+        label = "aborted" if ctx.stop_requested else status.value
+        self._step_event(spec, label, step.message, attempt)
+        return status, step.message, t_begin
+
+    def _tick(self, step: Step | None) -> Fault | None:
+        ctx = self.ctx
+        state = ctx.state
+        c0 = time.perf_counter()
+        cmd = ctx.command(state)
+        self._timing.append((time.perf_counter() - c0) * 1e6)
+        fault = self._monitor(cmd)
+        if fault is not None:
+            ctx.brake()
+            cmd = WinchCommand.hold(ctx.robot.num_winches)
+        ctx.backend.command(cmd)
+        if self.telemetry is not None:
+            self.telemetry.tick(ctx, cmd)
+        self._next_tick += self.dt
+        ctx.clock.sleep_until(self._next_tick)
+        ctx.state = ctx.backend.read()
+        return fault
+
+    def _hold_for(self, duration: float) -> None:
+        end = self.ctx.clock.now() + duration
+        while self.ctx.clock.now() < end:
+            self._tick(None)
+
+    def _safe_stop(self, reason: str) -> None:
+        """Brake every drum and keep logging for a moment so the log shows the result."""
+        ctx = self.ctx
+        ctx.brake()
+        ctx.fault(
+            "safe_stop",
+            "executor",
+            f"safe stop (all winches braked): {reason}",
+            severity="warning" if ctx.stop_requested else "error",
+        )
+        self._hold_for(0.5)
+
+    # -- monitors ------------------------------------------------------------------------------
+    def _monitor(self, cmd: WinchCommand) -> Fault | None:
+        ctx = self.ctx
+        now = ctx.clock.now()
+        lim = self.limits
+        state = ctx.state
+        if not state.odometry_ok and ctx.mode is ControlMode.POSE:
+            return ctx.fault(
+                "odometry_lost",
+                "odometry",
+                f"odometry stale for {state.odometry_age:.3f} s during pose control",
+            )
+        out = cmd.info.get("control")
+        if ctx.mode is ControlMode.POSE and out is not None and out.tension is not None:
+            sol = out.tension
+            if sol.status is not TensionStatus.OPTIMAL and sol.residual_force > lim.residual_force:
+                if self._residual_since is None:
+                    self._residual_since = now
+                elif now - self._residual_since > lim.residual_time:
+                    self._residual_since = None
+                    high = [ctx.layout.names[i] for i in np.nonzero(sol.saturated_high)[0]]
+                    return ctx.fault(
+                        "wrench_unreachable",
+                        "tension",
+                        f"reference wrench not realisable for {lim.residual_time} s: residual "
+                        f"{sol.residual_force:.1f} N; wires on f_max: {', '.join(high) or 'none'}",
+                        residual=sol.residual.tolist(),
+                    )
+            else:
+                self._residual_since = None
+        if ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
+            self._ticks_since_wire_check += 1
+            if self._ticks_since_wire_check >= self._wire_check_every:
+                self._ticks_since_wire_check = 0
+                return self._check_wire_lengths(state)
+        return None
+
+    def _check_wire_lengths(self, state) -> Fault | None:
+        """Compare each taut wire's encoder length with the exit-to-anchor distance
+        seen by odometry. An intact taut wire is shorter by only its stretch
+        (f / EA, < 1 % at f_max); much longer means slack, much shorter means the
+        drum reeled in wire the anchor no longer holds (broken wire, slipped anchor)."""
+        ctx = self.ctx
+        lim = self.limits
+        R = state.rotation
+        p = state.position_in_world
+        for name in ctx.taut:
+            wire = ctx.attached.get(name)
+            if wire is None:
+                continue
+            exit_w = R @ ctx.robot.exit_points_in_body[wire.winch] + p
+            geometric = float(np.linalg.norm(wire.anchor_position - exit_w))
+            encoder = float(state.wire_lengths[wire.winch])
+            tol = lim.length_tolerance + lim.length_tolerance_rel * geometric
+            if encoder > geometric + tol:
+                return ctx.fault(
+                    "wire_slack",
+                    name,
+                    f"wire {name} is slack: {encoder:.3f} m paid out for {geometric:.3f} m "
+                    "to its anchor",
+                    encoder_length=encoder,
+                    geometric_length=geometric,
+                )
+            if encoder < geometric - tol:
+                return ctx.fault(
+                    "anchor_lost",
+                    name,
+                    f"wire {name} reeled in to {encoder:.3f} m but its anchor is {geometric:.3f} m "
+                    "away: the wire broke or its anchor slipped",
+                    encoder_length=encoder,
+                    geometric_length=geometric,
+                )
+        return None
+
+    def _step_event(self, spec: StepSpec, status: str, message: str, attempt: int) -> None:
+        log.info("step %s %s %s", spec.name, status, message)
+        if self.telemetry is not None:
+            self.telemetry.step_event(self.ctx.clock.now(), spec, status, message, attempt)
+
+
+__all__ += ["SafetyLimits"]

@@ -1,0 +1,147 @@
+"""Typed mission model (the result of loading a mission file).
+
+The file format is documented in ``docs/missions.md``; :mod:`.schema` builds
+these objects and reports every problem with file, line and field path.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cubix_mission.control import PidGains
+from cubix_mission.environment import Environment
+from cubix_mission.robot import Robot
+
+__all__ = [
+    "OnFailure",
+    "WireSpec",
+    "PoseSpec",
+    "StepSpec",
+    "ControlSpec",
+    "LogSpec",
+    "Mission",
+    "STEP_KINDS",
+]
+
+
+class OnFailure(enum.Enum):
+    """What the executor does when a step fails."""
+
+    ABORT = "abort"
+    CONTINUE = "continue"
+    RETRY = "retry"
+
+
+@dataclass(frozen=True)
+class WireSpec:
+    """One wire of the layout: a winch and where its end is tied.
+
+    Attributes:
+        name: wire name (default ``w<winch>``).
+        winch: winch index on the robot.
+        anchor: named anchor point (``frame.top_px_py``, ``left_tree.high``) or None.
+        anchor_position: resolved anchor position in world [m].
+    """
+
+    name: str
+    winch: int
+    anchor: str | None
+    anchor_position: np.ndarray
+
+
+@dataclass(frozen=True)
+class PoseSpec:
+    """A pose target: position [m] and roll-pitch-yaw [rad] (``rpy_deg`` in YAML)."""
+
+    position: np.ndarray
+    rpy: np.ndarray
+
+
+@dataclass(frozen=True)
+class StepSpec:
+    """One mission step as written in the file.
+
+    Attributes:
+        index: position in its list.
+        kind: one of :data:`STEP_KINDS`.
+        name: step name (default ``<kind>_<index>``).
+        params: kind-specific parameters (typed by the schema).
+        timeout: seconds before the step fails [s].
+        on_failure: :class:`OnFailure`.
+        retries: attempts after the first with ``on_failure: retry``.
+        path: field path of the step in the file (``steps[3]``).
+        line: line of the step in the file.
+        children: sub-steps of a ``parallel`` group.
+    """
+
+    index: int
+    kind: str
+    name: str
+    params: dict[str, Any]
+    timeout: float
+    on_failure: OnFailure
+    retries: int
+    path: str
+    line: int | None
+    children: tuple[StepSpec, ...] = ()
+
+
+@dataclass(frozen=True)
+class ControlSpec:
+    """Controller settings: rate [Hz], PID gains, tension bounds [N], QP weight."""
+
+    rate_hz: float = 1000.0
+    gains: PidGains = field(default_factory=PidGains)
+    f_min: float | None = None
+    f_max: float | None = None
+    feedforward: bool = True
+
+
+@dataclass(frozen=True)
+class LogSpec:
+    """Logging rates [Hz]."""
+
+    state_rate_hz: float = 100.0
+    scene_rate_hz: float = 10.0
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A loaded, validated mission."""
+
+    name: str
+    description: str
+    source: str
+    text: str
+    robot: Robot
+    environment: Environment
+    wires: tuple[WireSpec, ...]
+    start: PoseSpec
+    steps: tuple[StepSpec, ...]
+    backend: str = "sim"
+    seed: int = 0
+    control: ControlSpec = field(default_factory=ControlSpec)
+    log: LogSpec = field(default_factory=LogSpec)
+    max_duration: float = 600.0
+
+    def wire(self, name: str) -> WireSpec:
+        for w in self.wires:
+            if w.name == name:
+                return w
+        raise KeyError(name)
+
+
+STEP_KINDS = (
+    "attach_anchor",
+    "tension_up",
+    "move",
+    "tension",
+    "hold",
+    "attach_payload",
+    "release_payload",
+    "parallel",
+)

@@ -1,0 +1,317 @@
+"""Mission steps: one class per step kind, with the py_trees-style lifecycle.
+
+The executor calls ``setup`` once (checks that need the run's state), ``start``
+when the step begins (and again on a retry), ``update`` every control tick
+until it returns something other than ``RUNNING``, and ``stop`` when it ends
+for any reason. ``update`` never blocks: it reads ``ctx.state`` and changes the
+context's control mode; the executor computes and sends the command.
+"""
+
+from __future__ import annotations
+
+import enum
+from abc import ABC, abstractmethod
+
+import numpy as np
+
+from cubix_mission.errors import CubixError
+from cubix_mission.mission.context import ControlMode, RunContext
+from cubix_mission.mission.model import PoseSpec, StepSpec
+from cubix_mission.spatial import log_so3, matrix_from_rpy
+from cubix_mission.trajectory import Pose, Trajectory
+from cubix_mission.wire_speed import check_wire_speeds
+
+__all__ = ["StepStatus", "Step", "build_step", "STEP_CLASSES"]
+
+
+class StepStatus(enum.Enum):
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+
+
+class Step(ABC):
+    """Base of all ``*Step`` classes: a spec, a message, and the lifecycle."""
+
+    def __init__(self, spec: StepSpec) -> None:
+        self.spec = spec
+        self.message = ""
+        self.t_start = 0.0
+
+    def setup(self, ctx: RunContext) -> None:  # noqa: B027 - optional hook
+        """Checks before the first start; raise :class:`StepFailure` to fail."""
+
+    def start(self, ctx: RunContext) -> None:
+        self.t_start = ctx.clock.now()
+        self.message = ""
+
+    @abstractmethod
+    def update(self, ctx: RunContext) -> StepStatus:
+        """One tick; return RUNNING until done."""
+
+    def stop(self, ctx: RunContext) -> None:  # noqa: B027 - optional hook
+        """Called once when the step ends (success, failure, timeout, abort)."""
+
+    def elapsed(self, ctx: RunContext) -> float:
+        return ctx.clock.now() - self.t_start
+
+    def fail(self, message: str) -> StepStatus:
+        self.message = message
+        return StepStatus.FAILED
+
+    def succeed(self, message: str = "") -> StepStatus:
+        self.message = message
+        return StepStatus.SUCCEEDED
+
+
+class StepFailure(CubixError):
+    """A step cannot run (raised from ``setup`` / ``start``)."""
+
+
+class AttachAnchorStep(Step):
+    """Tie wire ends to known anchor points (by hand on hardware, by the world in sim)."""
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        if ctx.site is None:
+            return self.fail("this backend has no site to attach wires (no simulator/operator)")
+        for name in self.spec.params["wires"]:
+            wire = ctx.mission.wire(name)
+            if name in ctx.attached:
+                continue
+            ctx.site.attach_wire(wire.winch, wire.anchor_position, self.spec.params["slack"])
+            ctx.attach(wire)
+        if ctx.mode is ControlMode.TENSION:
+            ctx.set_tension_targets({})  # new wires join at f_min
+        return self.succeed(f"attached {', '.join(self.spec.params['wires'])}")
+
+
+class TensionUpStep(Step):
+    """Wind the named wires at a low tension until taut.
+
+    Succeeds when every wire's length has stopped changing (|speed| below
+    ``settle_speed`` for ``settle_time``); fails when a wire reels in more than
+    ``max_reel_in`` (its anchor did not hold).
+    """
+
+    def setup(self, ctx: RunContext) -> None:
+        missing = [w for w in self.spec.params["wires"] if w not in ctx.attached]
+        if missing:
+            raise StepFailure(f"wires not attached: {', '.join(missing)} (attach them first)")
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        p = self.spec.params
+        ctx.set_tension_targets({w: p["tension"] for w in p["wires"]})
+        self._winches = [ctx.mission.wire(w).winch for w in p["wires"]]
+        self._l0 = ctx.state.wire_lengths[self._winches].copy()
+        self._still_since: float | None = None
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        p = self.spec.params
+        speeds = np.abs(ctx.state.wire_speeds[self._winches])
+        reeled = self._l0 - ctx.state.wire_lengths[self._winches]
+        if np.any(reeled > p["max_reel_in"]):
+            i = int(np.argmax(reeled))
+            return self.fail(
+                f"wire {p['wires'][i]} reeled in {reeled[i]:.2f} m without becoming taut "
+                f"(limit {p['max_reel_in']} m): its anchor did not hold"
+            )
+        now = ctx.clock.now()
+        if np.all(speeds < p["settle_speed"]) and self.elapsed(ctx) > 0.2:
+            if self._still_since is None:
+                self._still_since = now
+            elif now - self._still_since >= p["settle_time"]:
+                ctx.taut.update(p["wires"])
+                return self.succeed(
+                    f"{len(self._winches)} wires taut at {p['tension']:.0f} N; "
+                    f"reeled in {', '.join(f'{x:.3f}' for x in reeled)} m"
+                )
+        else:
+            self._still_since = None
+        return StepStatus.RUNNING
+
+
+def _pose_of(spec: PoseSpec) -> Pose:
+    return Pose(np.asarray(spec.position, float), matrix_from_rpy(spec.rpy))
+
+
+class MoveStep(Step):
+    """Cubic spline (paper Sec. III-A) from the current pose to ``to`` in ``duration``,
+    through optional via poses; refused before it starts if a wire would exceed
+    the winding speed limit."""
+
+    def setup(self, ctx: RunContext) -> None:
+        if ctx.pose_controller is None:
+            raise StepFailure("no wires attached: a move needs the pose controller")
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        p = self.spec.params
+        s = ctx.state
+        here = Pose(s.position_in_world.copy(), s.rotation)
+        if ctx.mode is ControlMode.POSE and ctx.reference is not None:
+            # continue from where the previous reference ended (no jump in the reference)
+            here = Pose(np.asarray(ctx.reference.position), np.asarray(ctx.reference.rotation))
+        poses = [here, *(_pose_of(v) for v in p["via"]), _pose_of(p["to"])]
+        t0 = ctx.clock.now()
+        self.trajectory = Trajectory.through(
+            poses, p["duration"], start_time=t0, stop_at_vias=False
+        )
+        layout = ctx.layout
+        check = check_wire_speeds(
+            self.trajectory,
+            layout.exit_points(ctx.robot.exit_points_in_body),
+            layout.anchors_in_world,
+            ctx.robot.winch.winding_speed,
+        )
+        if not check.feasible:
+            wire = layout.names[check.worst_wire]
+            raise StepFailure(
+                f"move needs {check.peak_speed * 1000:.0f} mm/s on wire {wire}, above the "
+                f"winding speed limit {ctx.robot.winch.winding_speed * 1000:.0f} mm/s; "
+                f"shortest feasible duration {check.shortest_feasible_duration:.2f} s "
+                f"(asked {p['duration']:.2f} s)"
+            )
+        self.end_time = t0 + self.trajectory.duration
+        ctx.set_pose_reference(self.trajectory.sample(t0), self.spec.name)
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        now = ctx.clock.now()
+        ref = self.trajectory.sample(now)
+        ctx.set_pose_reference(ref, self.spec.name)
+        p = self.spec.params
+        if now < self.end_time + p["settle"]:
+            return StepStatus.RUNNING
+        s = ctx.state
+        err = float(np.linalg.norm(ref.position - s.position_in_world))
+        ang = float(np.linalg.norm(log_so3(ref.rotation @ s.rotation.T)))
+        if err <= p["tolerance"] and ang <= p["tolerance_angle"]:
+            return self.succeed(f"reached within {err * 1000:.1f} mm, {np.degrees(ang):.2f} deg")
+        if now > self.end_time + p["settle"] + 2.0:
+            return self.fail(
+                f"target not reached: {err * 1000:.1f} mm (tolerance "
+                f"{p['tolerance'] * 1000:.0f} mm), {np.degrees(ang):.2f} deg"
+            )
+        return StepStatus.RUNNING
+
+
+class TensionStep(Step):
+    """Ramp direct tension targets linearly over ``ramp`` seconds, then hold."""
+
+    def setup(self, ctx: RunContext) -> None:
+        missing = [w for w in self.spec.params["targets"] if w not in ctx.attached]
+        if missing:
+            raise StepFailure(f"wires not attached: {', '.join(missing)}")
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        ctx.set_tension_targets({})
+        self._from = dict(ctx.tension_targets)
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        p = self.spec.params
+        t = self.elapsed(ctx)
+        a = 1.0 if p["ramp"] <= 0 else min(1.0, t / p["ramp"])
+        ctx.set_tension_targets(
+            {w: (1 - a) * self._from.get(w, f) + a * f for w, f in p["targets"].items()}
+        )
+        if t >= p["ramp"] + p["hold"]:
+            return self.succeed()
+        return StepStatus.RUNNING
+
+
+class HoldStep(Step):
+    """Keep the current control mode (pose reference or tensions) for ``duration``."""
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        if ctx.mode is ControlMode.POSE and ctx.reference is not None:
+            ref = ctx.reference
+            self._pose = Pose(np.asarray(ref.position), np.asarray(ref.rotation))
+            self._traj = Trajectory.between(self._pose, self._pose, 1e-3)
+        else:
+            self._traj = None
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        if self._traj is not None:
+            ctx.set_pose_reference(self._traj.sample(1.0), self.spec.name)
+        if self.elapsed(ctx) >= self.spec.params["duration"]:
+            return self.succeed()
+        return StepStatus.RUNNING
+
+
+class AttachPayloadStep(Step):
+    """Hook a payload under the body; the controller's model gains its mass."""
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        p = self.spec.params
+        if ctx.site is None:
+            return self.fail("this backend cannot hook payloads")
+        try:
+            ctx.site.attach_payload(p["payload"], p["max_distance"])
+        except (CubixError, ValueError, RuntimeError) as e:
+            return self.fail(f"cannot hook {p['payload']}: {e}")
+        ctx.set_payload(p["payload"])
+        return self.succeed(f"hooked {p['payload']}")
+
+
+class ReleasePayloadStep(Step):
+    def update(self, ctx: RunContext) -> StepStatus:
+        if ctx.payload is None or ctx.site is None:
+            return self.fail("no payload is hooked")
+        name = ctx.site.release_payload()
+        ctx.set_payload(None)
+        return self.succeed(f"released {name}")
+
+
+class ParallelStep(Step):
+    """Run child steps together; succeeds when all do, fails when one fails."""
+
+    def __init__(self, spec: StepSpec) -> None:
+        super().__init__(spec)
+        self.children = [build_step(c) for c in spec.children]
+
+    def setup(self, ctx: RunContext) -> None:
+        for c in self.children:
+            c.setup(ctx)
+
+    def start(self, ctx: RunContext) -> None:
+        super().start(ctx)
+        self._status = {}
+        for c in self.children:
+            c.start(ctx)
+
+    def update(self, ctx: RunContext) -> StepStatus:
+        for c in self.children:
+            if c.spec.name in self._status:
+                continue
+            st = c.update(ctx)
+            if st is StepStatus.FAILED:
+                return self.fail(f"{c.spec.name}: {c.message}")
+            if st is StepStatus.SUCCEEDED:
+                self._status[c.spec.name] = st
+                c.stop(ctx)
+        if len(self._status) == len(self.children):
+            return self.succeed()
+        return StepStatus.RUNNING
+
+    def stop(self, ctx: RunContext) -> None:
+        for c in self.children:
+            if c.spec.name not in self._status:
+                c.stop(ctx)
+
+
+STEP_CLASSES: dict[str, type[Step]] = {
+    "attach_anchor": AttachAnchorStep,
+    "tension_up": TensionUpStep,
+    "move": MoveStep,
+    "tension": TensionStep,
+    "hold": HoldStep,
+    "attach_payload": AttachPayloadStep,
+    "release_payload": ReleasePayloadStep,
+    "parallel": ParallelStep,
+}
+
+
+def build_step(spec: StepSpec) -> Step:
+    return STEP_CLASSES[spec.kind](spec)

@@ -1,0 +1,301 @@
+"""What the executor writes to the run log each tick (topics of docs/log-topics.md).
+
+Control topics are decimated to ``log.state_rate_hz`` (default 100 Hz), the
+scene to ``log.scene_rate_hz``; step and fault events are written as they
+happen. Building messages is skipped entirely when a topic is not due.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from cubix_mission.interfaces import WinchCommand, WinchMode
+from cubix_mission.log import Decimator, RunLogger
+from cubix_mission.mission.context import ControlMode, RunContext
+from cubix_mission.mission.model import Mission, StepSpec
+from cubix_mission.scene import WireView, frame_transforms, log_message, scene_update, static_scene
+from cubix_mission.spatial import quat_xyzw_from_matrix, rpy_from_matrix
+
+__all__ = ["Telemetry", "truth_message"]
+
+_MODE_NAMES = {int(m): m.name.lower() for m in WinchMode}
+
+
+def _l(x: Any) -> list:
+    return np.asarray(x, dtype=float).tolist()
+
+
+def _xyz(v) -> dict:
+    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
+
+
+def truth_message(raw: dict) -> dict:
+    """The simulator's truth dict in the ``/sim/truth`` schema (an unattached wire's
+    anchor is reported at its exit point)."""
+    exits = raw["exit_points_in_world"]
+    return {
+        "t": raw["t"],
+        "position": raw["position_in_world"],
+        "quat_xyzw": raw["quat_xyzw"],
+        "linear_velocity": raw["linear_velocity_in_world"],
+        "angular_velocity": raw["angular_velocity_in_world"],
+        "tensions": raw["tensions"],
+        "unstretched_lengths": raw["unstretched_lengths"],
+        "anchors": [
+            _xyz(a if a is not None else e)
+            for a, e in zip(raw["anchors_in_world"], exits, strict=True)
+        ],
+        "exit_points": [_xyz(e) for e in exits],
+        "attached": raw["attached"],
+        "broken": raw["broken"],
+        "payloads": [
+            {
+                "name": n,
+                "position": p["position_in_world"],
+                "quat_xyzw": p["quat_xyzw"],
+                "attached": bool(p["hooked"]),
+            }
+            for n, p in raw["payloads"].items()
+        ],
+    }
+
+
+class Telemetry:
+    """Writes a run's topics to a :class:`RunLogger`.
+
+    Args:
+        logger: an open run logger.
+        mission: the mission (rates, environment, names).
+        truth: callable returning the simulator's truth dict, or None on hardware.
+    """
+
+    def __init__(
+        self, logger: RunLogger, mission: Mission, truth: Callable[[], dict] | None = None
+    ) -> None:
+        self.logger = logger
+        self.mission = mission
+        self.truth = truth
+        self._state = Decimator(mission.log.state_rate_hz)
+        self._scene = Decimator(mission.log.scene_rate_hz)
+        self._static_written = False
+        self.last_truth: dict | None = None
+
+    def step_event(self, t: float, spec: StepSpec, status: str, message: str, attempt: int):
+        self.logger.write(
+            "/mission/step",
+            t,
+            {
+                "t": t,
+                "index": spec.index,
+                "name": spec.name,
+                "kind": spec.kind,
+                "status": status,
+                "message": message,
+                "attempt": attempt,
+            },
+        )
+        level = "info" if status in ("started", "succeeded") else "warning"
+        text = f"step {spec.index} {spec.name} ({spec.kind}) {status}"
+        self.logger.write(
+            "/log", t, log_message(t, level, text + (f": {message}" if message else ""))
+        )
+
+    def tick(self, ctx: RunContext, cmd: WinchCommand) -> None:
+        t = ctx.clock.now()
+        w = self.logger.write
+        for f in ctx.pending_faults:
+            w(
+                "/mission/fault",
+                f.t,
+                {
+                    "t": f.t,
+                    "kind": f.kind,
+                    "source": f.source,
+                    "severity": f.severity,
+                    "message": f.message,
+                    "data": f.data,
+                },
+            )
+            w(
+                "/log",
+                f.t,
+                log_message(f.t, f.severity, f"fault {f.kind} ({f.source}): {f.message}"),
+            )
+        ctx.pending_faults.clear()
+        if not self._static_written:
+            w("/scene/static", t, static_scene(t, self.mission.environment))
+            self._static_written = True
+        if self._state.due(t):
+            self._control(ctx, cmd, t)
+            if self.truth is not None:
+                self.last_truth = truth_message(self.truth())
+                w("/sim/truth", t, self.last_truth)
+        if self._scene.due(t):
+            self._draw(ctx, t)
+
+    def _control(self, ctx: RunContext, cmd: WinchCommand, t: float) -> None:
+        w = self.logger.write
+        s = ctx.state
+        R = s.rotation
+        w(
+            "/cubix/state",
+            t,
+            {
+                "t": t,
+                "position": _l(s.position_in_world),
+                "quat_xyzw": _l(s.quat_xyzw),
+                "rpy": _l(rpy_from_matrix(R)),
+                "linear_velocity": _l(s.linear_velocity_in_world),
+                "angular_velocity": _l(s.angular_velocity_in_world),
+                "wire_lengths": _l(s.wire_lengths),
+                "wire_speeds": _l(s.wire_speeds),
+                "odometry_ok": bool(s.odometry_ok),
+                "winch_currents": _l(s.winch_currents),
+                "odometry_age": float(s.odometry_age),
+            },
+        )
+        w(
+            "/cubix/current",
+            t,
+            {
+                "t": t,
+                "winches": list(range(len(cmd.currents))),
+                "current": _l(cmd.currents),
+                "clamped": self._clamped(ctx, cmd),
+                "modes": [_MODE_NAMES[int(m)] for m in cmd.modes],
+            },
+        )
+        out = cmd.info.get("control")
+        if out is None:
+            return
+        layout = ctx.layout
+        n = layout.num_wires
+        if ctx.mode is ControlMode.POSE and ctx.reference is not None:
+            ref = ctx.reference
+            w(
+                "/cubix/reference",
+                t,
+                {
+                    "t": t,
+                    "position": _l(ref.position),
+                    "rpy": _l(rpy_from_matrix(ref.rotation)),
+                    "quat_xyzw": _l(quat_xyzw_from_matrix(ref.rotation)),
+                    "linear_velocity": _l(ref.linear_velocity),
+                    "angular_velocity": _l(ref.angular_velocity),
+                    "linear_acceleration": _l(ref.linear_acceleration),
+                    "angular_acceleration": _l(ref.angular_acceleration),
+                    "step": ctx.reference_step,
+                },
+            )
+            sol = out.tension
+            if sol is not None:
+                w(
+                    "/cubix/wrench",
+                    t,
+                    {
+                        "t": t,
+                        "feedback": _l(out.feedback),
+                        "gravity": _l(out.gravity),
+                        "reference": _l(out.reference),
+                        "achieved": _l(sol.achieved),
+                        "residual": _l(sol.residual),
+                    },
+                )
+                w(
+                    "/cubix/tension",
+                    t,
+                    {
+                        "t": t,
+                        "wires": list(layout.names),
+                        "reference": _l(sol.tensions),
+                        "final": _l(out.tension_final),
+                        "min": [ctx.f_min] * n,
+                        "max": [ctx.f_max] * n,
+                        "saturated_low": sol.saturated_low.tolist(),
+                        "saturated_high": sol.saturated_high.tolist(),
+                        "status": sol.status.value,
+                        "solve_time_us": sol.solve_time * 1e6,
+                    },
+                )
+        elif out.tension_reference is not None:
+            f = np.asarray(out.tension_reference)
+            w(
+                "/cubix/tension",
+                t,
+                {
+                    "t": t,
+                    "wires": list(layout.names),
+                    "reference": _l(f),
+                    "final": _l(out.tension_final),
+                    "min": [ctx.f_min] * n,
+                    "max": [ctx.f_max] * n,
+                    "saturated_low": (f <= ctx.f_min + 1e-9).tolist(),
+                    "saturated_high": (f >= ctx.f_max - 1e-9).tolist(),
+                    "status": "direct",
+                    "solve_time_us": 0.0,
+                },
+            )
+
+    @staticmethod
+    def _clamped(ctx: RunContext, cmd: WinchCommand) -> list[bool]:
+        flags = [False] * len(cmd.currents)
+        out = cmd.info.get("control")
+        if out is not None and out.clamped is not None:
+            for k, winch in enumerate(ctx.layout.winches):
+                flags[winch] = bool(out.clamped[k])
+        return flags
+
+    def _draw(self, ctx: RunContext, t: float) -> None:
+        truth = self.last_truth
+        robot = ctx.robot
+        if truth is not None:
+            from cubix_mission.spatial import matrix_from_quat_xyzw
+
+            T = np.eye(4)
+            T[:3, :3] = matrix_from_quat_xyzw(truth["quat_xyzw"])
+            T[:3, 3] = truth["position"]
+            tensions = truth["tensions"]
+        else:
+            T = ctx.state.transform_body_to_world
+            tensions = [0.0] * robot.num_winches
+        exits = robot.exit_points_in_body @ T[:3, :3].T + T[:3, 3]
+        wires = []
+        for spec in ctx.mission.wires:
+            attached = spec.name in ctx.attached
+            anchor = spec.anchor_position if attached else exits[spec.winch]
+            wires.append(
+                WireView(
+                    spec.name,
+                    exits[spec.winch].tolist(),
+                    _l(anchor),
+                    float(tensions[spec.winch]),
+                    ctx.f_max,
+                    attached,
+                )
+            )
+        payloads = {}
+        if truth is not None:
+            from cubix_mission.spatial import matrix_from_quat_xyzw
+
+            for p in truth.get("payloads", []):
+                P = np.eye(4)
+                P[:3, :3] = matrix_from_quat_xyzw(p["quat_xyzw"])
+                P[:3, 3] = p["position"]
+                payloads[p["name"]] = P
+        self.logger.write(
+            "/scene",
+            t,
+            scene_update(
+                t,
+                robot=robot,
+                transform_body_to_world=T,
+                wires=wires,
+                environment=ctx.mission.environment,
+                payload_poses=payloads,
+                include_static=False,
+            ),
+        )
+        self.logger.write("/tf", t, frame_transforms(t, T))

@@ -1,0 +1,67 @@
+# Paper Sec. IV-B, outdoor experiment: CubiX tied to two trees by 4 wires (two per
+# tree) moves from the left tree to the right one, y from -0.5 m to +0.5 m, driven
+# by direct tension commands (4 wires: an underactuated, self-levelling pendulum).
+#
+# The tension sets below are static equilibria computed for this geometry (trees
+# 3 m apart, wires tied 1.5 m up on the side of each trunk facing +-x): with the
+# left pair at 20.1 N and the right pair at 15.4 N the cube hangs at y = -0.52 m,
+# z = 0.45 m, rolled 10 degrees toward the tree that pulls harder; swapping the
+# two moves it to y = +0.52 m. Ramping between them walks it across.
+name: outdoor_trees
+description: "4 wires on two trees; move from the left tree to the right by tension commands"
+robot: cubix
+backend: sim
+seed: 0
+
+environment:
+  ground: {height: 0.0, friction: 0.6}
+  trees:
+    - name: left_tree
+      position: [0.0, -1.5]
+      radius: 0.15
+      height: 6.0
+      anchors:
+        - {name: east, height: 1.5, toward: [1.0, -1.5]}
+        - {name: west, height: 1.5, toward: [-1.0, -1.5]}
+    - name: right_tree
+      position: [0.0, 1.5]
+      radius: 0.15
+      height: 6.0
+      anchors:
+        - {name: east, height: 1.5, toward: [1.0, 1.5]}
+        - {name: west, height: 1.5, toward: [-1.0, 1.5]}
+
+start:
+  position: [0.0, -0.5, 0.13]   # resting on the ground near the left tree
+  rpy_deg: [0.0, 0.0, 0.0]
+
+# Upper exit points only: the two +y exits go to the right tree, the -y exits left.
+wires:
+  - {name: right_e, winch: 0, anchor: right_tree.east}
+  - {name: right_w, winch: 1, anchor: right_tree.west}
+  - {name: left_w, winch: 2, anchor: left_tree.west}
+  - {name: left_e, winch: 3, anchor: left_tree.east}
+
+steps:
+  - attach_anchor: {name: tie_wires, wires: all, slack: 0.05}
+  - tension_up: {name: take_up_slack, wires: all, tension: 8.0, timeout: 30}
+  - tension:
+      name: lift_off
+      targets: {left_w: 20.14, left_e: 20.14, right_e: 15.37, right_w: 15.37}
+      ramp: 4.0
+      hold: 4.0
+  - tension:
+      name: traverse_to_right_tree
+      targets: {left_w: 15.37, left_e: 15.37, right_e: 20.14, right_w: 20.14}
+      ramp: 12.0
+      hold: 5.0
+  - tension:
+      name: set_down
+      targets: {left_w: 11.0, left_e: 11.0, right_e: 16.5, right_w: 16.5}
+      ramp: 4.0
+      hold: 3.0
+  - tension:
+      name: slacken
+      targets: {left_w: 6.0, left_e: 6.0, right_e: 6.0, right_w: 6.0}
+      ramp: 2.0
+      hold: 1.0
