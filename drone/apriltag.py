@@ -18,6 +18,10 @@ image, starting top-left)::
 
 with ``s`` the black-border edge length [m].
 
+Corners are refined by aruco (``"none"``, ``"subpix"``, ``"apriltag"``) or,
+by default, by a line fit to the tag's edges after SUBPIX (``"edges"``,
+:mod:`drone.corner_refinement`).
+
 A detection whose pose is doubtful is *rejected*: it keeps its id and corners
 (for logs) but ``transform_tag_to_camera`` is None and ``quality`` says why
 (:class:`TagQuality`). The checks and their thresholds are in
@@ -110,8 +114,9 @@ class TagPoseLimits:
         max_view_angle: largest accepted angle between the tag normal and the
             ray from the tag to the camera [rad] (75 deg).
         max_ambiguity_ratio: the two IPPE solutions are both plausible when
-            ``err_best / err_alt`` exceeds this [-] (the "ambiguity" of
-            PhotonVision and WPILib, who reject above 0.2).
+            ``err_best / err_alt`` exceeds this [-] (PhotonVision reports the
+            same ratio as "pose ambiguity"); 0.3 from the measurement in
+            docs/apriltag.md.
         ambiguity_rotation_tolerance: an ambiguous pair is still accepted when
             the two solutions' rotations differ by less than this [rad]
             (near-frontal views, where either solution is right) (3 deg).
@@ -372,8 +377,8 @@ class TagDetector:
 
     - ``cornerRefinementMethod`` from ``refinement``;
     - ``cornerRefinementMaxIterations = 50`` and ``cornerRefinementMinAccuracy
-      = 0.01`` px: SUBPIX stops on accuracy, not on the default 30 / 0.1 px,
-      which leaves ~0.1 px of corner error on the table;
+      = 0.01`` px, tighter than the defaults (30, 0.1 px): the SUBPIX
+      iteration stops when a corner moves less than 0.01 px;
     - ``minDistanceToBorder = 1`` px: near-border tags reach
       :func:`estimate_tag_pose`, which rejects them with a reason
       (``AT_BORDER``) instead of dropping them silently;
@@ -385,7 +390,8 @@ class TagDetector:
         tag_size: black-border edge length [m], one for all ids, or a mapping
             ``{id: size}`` (ids missing from it are reported ``UNKNOWN_SIZE``).
         family: tag family; only ``"tag36h11"``.
-        refinement: ``"none"``, ``"subpix"`` or ``"apriltag"`` (or a :class:`Refinement`).
+        refinement: ``"none"``, ``"subpix"``, ``"apriltag"`` or ``"edges"``
+            (the default, :data:`DEFAULT_REFINEMENT`), or a :class:`Refinement`.
         limits: plausibility thresholds.
     """
 

@@ -157,7 +157,7 @@ def _clip_near(points: np.ndarray, near: float) -> np.ndarray:
     return np.array(out).reshape(-1, 3)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class TagRenderer:
     """Renders a grey camera image of tags and pillar faces.
 

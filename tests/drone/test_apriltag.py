@@ -20,6 +20,7 @@ from drone.apriltag import (
     tag_object_points,
 )
 from drone.camera_model import (
+    CameraIntrinsics,
     InvalidImageError,
     tello_edu_intrinsics,
     transform_camera_to_world_from_flu,
@@ -120,6 +121,25 @@ def test_tag_left_of_and_above_the_camera_is_at_negative_optical_x_and_y():
     assert x == pytest.approx(-0.4, abs=0.01)
     assert y == pytest.approx(-0.3, abs=0.01)
     assert z == pytest.approx(2.0, abs=0.01)
+
+
+def test_pose_accounts_for_lens_distortion():
+    K = CameraIntrinsics(480, 360, 455.0, 458.0, 236.0, 182.0, dist=(-0.3, 0.1, 0.001, -0.002, 0.0))
+    K_pinhole = CameraIntrinsics(480, 360, 455.0, 458.0, 236.0, 182.0)
+    T_tag = tag_pose([0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    renderer = TagRenderer(K, [PlacedTag(4, SIZE, T_tag)])
+    rng = np.random.default_rng(9)
+    errors, pinhole_errors = [], []
+    for view in sample_camera_views(rng, T_tag, 8, (0.6, 1.5), max_off_axis=math.radians(20.0)):
+        image = renderer.render(view, rng)
+        truth = _truth(view, T_tag)[:3, 3]
+        for intrinsics, errs in ((K, errors), (K_pinhole, pinhole_errors)):
+            for d in TagDetector(intrinsics, SIZE).detect(image):
+                if d.position_tag_in_camera is not None:
+                    errs.append(np.linalg.norm(d.position_tag_in_camera - truth))
+    assert len(errors) >= 6
+    assert np.median(errors) < 0.005
+    assert np.median(pinhole_errors) > 2 * np.median(errors)
 
 
 def test_nearly_edge_on_tag_gives_no_pose():
