@@ -173,6 +173,10 @@ class MoveStep(Step):
                 f"(asked {p['duration']:.2f} s)"
             )
         self.end_time = t0 + self.trajectory.duration
+        if ctx.pose_controller is not None:
+            # A new move starts from a fresh integral: contact (setting a payload down)
+            # may have wound it up, and the model carries the known loads.
+            ctx.pose_controller.reset()
         ctx.set_pose_reference(self.trajectory.sample(t0), self.spec.name)
 
     def update(self, ctx: RunContext) -> StepStatus:
