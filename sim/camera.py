@@ -222,11 +222,11 @@ class TagRenderer:
         ).astype(np.float32)
 
     @cached_property
-    def _rays(self) -> np.ndarray:
-        """Per pixel, K^-1 (u, v, 1): the ray with unit z in the camera frame, (H, W, 3)."""
+    def _rays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Per pixel, the x and y of ``K^-1 (u, v, 1)`` (the ray with unit z), (H, W) each."""
         K = self.intrinsics
-        v, u = np.mgrid[0 : K.height, 0 : K.width].astype(np.float64)
-        return np.stack([(u - K.cx) / K.fx, (v - K.cy) / K.fy, np.ones_like(u)], axis=-1)
+        v, u = np.mgrid[0 : K.height, 0 : K.width].astype(np.float32)
+        return (u - np.float32(K.cx)) / np.float32(K.fx), (v - np.float32(K.cy)) / np.float32(K.fy)
 
     def _texture(self, tag_id: int, cell_px: int) -> np.ndarray:
         key = (tag_id, cell_px)
@@ -262,7 +262,9 @@ class TagRenderer:
     def _plane_depth(self, R: np.ndarray, t: np.ndarray, roi) -> np.ndarray:
         u0, v0, u1, v1 = roi
         n = R[:, 2]
-        return float(n @ t) / (self._rays[v0:v1, u0:u1] @ n)
+        ray_x, ray_y = self._rays
+        n_dot_ray = n[0] * ray_x[v0:v1, u0:u1] + n[1] * ray_y[v0:v1, u0:u1] + n[2]
+        return np.float32(n @ t) / n_dot_ray
 
     def tag_corners_in_image(self, tag: PlacedTag, transform_camera_to_world) -> np.ndarray:
         """Ideal (undistorted) pixel positions of a tag's black-border corners, (4, 2) [px].
@@ -293,7 +295,7 @@ class TagRenderer:
             raise ConfigError(f"transform_camera_to_world must be 4x4, got shape {T_cw.shape}")
         transform_world_to_camera = np.linalg.inv(T_cw)
         image = self._background.copy()
-        zbuf = np.full(image.shape, np.inf)
+        zbuf = np.full(image.shape, np.inf, dtype=np.float32)
         for surface in self.surfaces:
             T = transform_world_to_camera @ surface.transform_surface_to_world
             self._draw_surface(image, zbuf, surface, T[:3, :3], T[:3, 3])
@@ -305,7 +307,8 @@ class TagRenderer:
         if self.blur_sigma > 0.0:
             image = cv2.GaussianBlur(image, (0, 0), self.blur_sigma)
         if rng is not None and self.noise_sigma > 0.0:
-            image = image + rng.normal(0.0, self.noise_sigma, image.shape).astype(np.float32)
+            noise = rng.standard_normal(image.shape, dtype=np.float32)
+            image = image + np.float32(self.noise_sigma) * noise
         return np.clip(np.rint(image), 0, 255).astype(np.uint8)
 
     def _draw_surface(self, image, zbuf, surface: Surface, R, t) -> None:
@@ -382,10 +385,19 @@ class TagRenderer:
             borderValue=float("nan"),
         )
         inside = ~np.isnan(warped)
-        blocks = (h_px, ss, w, ss)
-        coverage = inside.reshape(blocks).mean(axis=(1, 3))
-        total = np.where(inside, warped, 0.0).reshape(blocks).sum(axis=(1, 3))
-        value = total / np.maximum(coverage * ss * ss, 1.0)
+        if ss > 1:  # INTER_AREA at an integer factor is the exact block mean
+            coverage = cv2.resize(
+                inside.astype(np.float32), (w, h_px), interpolation=cv2.INTER_AREA
+            )
+            mean = cv2.resize(
+                np.where(inside, warped, 0.0).astype(np.float32),
+                (w, h_px),
+                interpolation=cv2.INTER_AREA,
+            )
+        else:
+            coverage = inside.astype(np.float32)
+            mean = np.where(inside, warped, 0.0)
+        value = mean / np.maximum(coverage, 1e-6)
         depth = self._plane_depth(R, t, roi)
         # The tag is printed on its face: it wins depth ties against that face.
         region = image[v0:v1, u0:u1]
