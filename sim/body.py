@@ -211,16 +211,24 @@ def rotate_by_world_rotation_vector(R: Array, rotation_vector_in_world: Array) -
     with one Newton step of the polar decomposition, ``R <- 1.5 R - 0.5 R R^T R``,
     which removes the ~1e-16 per-step error before it accumulates.
     """
-    phi = rotation_vector_in_world
-    angle = math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2])
-    K = _skew(phi)
-    if angle < 1e-8:
-        E = np.eye(3) + K + 0.5 * (K @ K)
+    x, y, z = rotation_vector_in_world.tolist()
+    angle2 = x * x + y * y + z * z
+    if angle2 < 1e-16:
+        a, b = 1.0 - angle2 / 6.0, 0.5 - angle2 / 24.0
     else:
-        E = (
-            np.eye(3)
-            + (math.sin(angle) / angle) * K
-            + ((1.0 - math.cos(angle)) / (angle * angle)) * (K @ K)
-        )
+        angle = math.sqrt(angle2)
+        a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle2
+    # exp([phi]) = I + a [phi] + b [phi]^2, written out
+    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
+    E = np.array(
+        [
+            [1.0 - b * (y * y + z * z), bxy - a * z, bxz + a * y],
+            [bxy + a * z, 1.0 - b * (x * x + z * z), byz - a * x],
+            [bxz - a * y, byz + a * x, 1.0 - b * (x * x + y * y)],
+        ]
+    )
     Rn = E @ R
-    return 1.5 * Rn - 0.5 * (Rn @ Rn.T @ Rn)
+    return Rn @ (_ONE_AND_HALF - 0.5 * (Rn.T @ Rn))
+
+
+_ONE_AND_HALF = 1.5 * np.eye(3)

@@ -53,6 +53,8 @@ class Surfaces:
         self._lo = np.array([np.asarray(p.center[:2]) - 0.5 * np.asarray(p.size) for p in plats])
         self._hi = np.array([np.asarray(p.center[:2]) + 0.5 * np.asarray(p.size) for p in plats])
         self._top = np.array([p.top for p in plats])
+        #: highest surface [m]: points above it cannot touch anything
+        self.highest = max([float(self.ground.height), *self._top.tolist()])
 
     def support(self, points_in_world: Array) -> tuple[Array, Array]:
         """Height of the surface each point rests on or penetrates, and its index.

@@ -40,8 +40,7 @@ from numpy.typing import NDArray
 
 from cubix_mission.odometry import OdometrySample
 from cubix_mission.robot import WinchParams
-from cubix_mission.spatial import exp_so3
-from sim.body import cross3
+from sim.body import cross3, rotate_by_world_rotation_vector
 
 __all__ = [
     "STREAM_ODOMETRY",
@@ -125,7 +124,7 @@ class Odometry:
         self.enabled = True  #: fault hook: False drops samples (tracking lost)
         self.drift_position = np.zeros(3)
         self.drift_yaw = 0.0
-        self._queue: deque[tuple[float, OdometrySample]] = deque()
+        self._queue: deque[tuple[float, tuple]] = deque()
         self._latest: OdometrySample | None = None
         self._last_sample_t: float | None = None
 
@@ -157,22 +156,25 @@ class Odometry:
         cy, sy = math.cos(self.drift_yaw), math.sin(self.drift_yaw)
         Rd = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
         T = np.eye(4)
-        T[:3, :3] = exp_so3(c.rotation_noise * noise[4:7]) @ Rd @ R_cam
+        T[:3, :3] = rotate_by_world_rotation_vector(Rd @ R_cam, c.rotation_noise * noise[4:7])
         T[:3, 3] = Rd @ p_cam + self.drift_position + c.position_noise * noise[7:10]
-        sample = OdometrySample(
+        raw = (
             t,
             T,
             Rd @ v_cam + c.linear_velocity_noise * noise[10:13],
             Rd @ w_cam + c.angular_velocity_noise * noise[13:16],
         )
-        self._queue.append((t + c.latency if delayed else t, sample))
+        self._queue.append((t + c.latency if delayed else t, raw))
 
     def latest(self, now: float) -> OdometrySample | None:
         """The newest sample (:class:`cubix_mission.odometry.OdometrySample`) available
         at ``now``; None before the first."""
         q = self._queue
+        newest = None
         while q and q[0][0] <= now + 1e-12:
-            self._latest = q.popleft()[1]
+            newest = q.popleft()[1]
+        if newest is not None:  # build (and validate) only the sample that is read
+            self._latest = OdometrySample(*newest)
         return self._latest
 
 

@@ -99,17 +99,36 @@ class WinchBank:
         self.motor_forces = np.zeros(num_winches)
         self.voltage_limited = np.zeros(num_winches, dtype=bool)
         self.inertia = np.full(num_winches, true_params.inertia_at_wire)
+        self._zeros = np.zeros(num_winches)
+        p = true_params
+        self._speed_gain = p.gear_ratio / p.drum_radius  # motor rad per m of wire
+        self._emf_per_rate = p.torque_constant * self._speed_gain / p.winding_resistance
+        self._i_supply = p.supply_voltage / p.winding_resistance
+        self._refresh()
 
     def set_command(self, currents: ArrayLike, modes: ArrayLike, payout_tension: float) -> None:
         """Store a command (validated by the caller); applied from the next step."""
         self.commanded_currents[:] = currents
         self.modes[:] = modes
         self.payout_tension = float(payout_tension)
+        self._refresh()
 
-    @property
-    def braked(self) -> Array:
-        """(m,) True where the drum is held (``BRAKE``)."""
-        return self.modes == _BRAKE
+    def _refresh(self) -> None:
+        modes = self.modes
+        self.braked = modes == _BRAKE  #: (m,) drums held still
+        self.all_braked = bool(self.braked.all())
+        self._powered = (modes == _CURRENT) | (modes == _PAYOUT)
+        target = np.where(
+            modes == _PAYOUT,
+            self.nominal.amps_per_newton * self.payout_tension,
+            self.commanded_currents,
+        )
+        limit = self.params.current_limit
+        self._target = np.minimum(np.maximum(target, -limit), limit)
+        if self.all_braked:
+            self.currents[:] = 0.0
+            self.motor_forces[:] = 0.0
+            self.voltage_limited[:] = False
 
     def efficiency(self) -> Array:
         """(m,) ``mu_p mu_G`` with the fault scale [-]."""
@@ -127,30 +146,24 @@ class WinchBank:
             of its negative [N s/m] for the implicit step. Also updates
             :attr:`currents`, :attr:`motor_forces` and :attr:`voltage_limited`.
         """
+        if self.all_braked:  # held drums: no current, forces unused
+            return self._zeros, self._zeros
         p = self.params
-        speed_gain = p.gear_ratio / p.drum_radius  # omega_m per winding speed [rad/m]
-        back_emf = p.torque_constant * speed_gain * (-L0_rate)  # K_e omega_m [V]
-        i_hi_v = (p.supply_voltage - back_emf) / p.winding_resistance
-        i_lo_v = (-p.supply_voltage - back_emf) / p.winding_resistance
-        target = np.where(
-            self.modes == _PAYOUT,
-            self.nominal.amps_per_newton * self.payout_tension,
-            self.commanded_currents,
+        # (+-V - K_e G u / r) / R with u = -dL0/dt
+        i_emf = self._emf_per_rate * L0_rate
+        i_hi_v = self._i_supply + i_emf
+        i_lo_v = i_emf - self._i_supply
+        target = self._target
+        np.logical_and(
+            self._powered, (target > i_hi_v) | (target < i_lo_v), out=self.voltage_limited
         )
-        powered = (self.modes == _CURRENT) | (self.modes == _PAYOUT)
-        i = np.minimum(np.maximum(target, -p.current_limit), p.current_limit)
-        np.logical_and(powered, (i > i_hi_v) | (i < i_lo_v), out=self.voltage_limited)
-        i = np.minimum(np.maximum(i, i_lo_v), i_hi_v)
-        np.multiply(i, powered, out=self.currents)
-        eta = self.efficiency()
-        force_per_amp = eta * p.gear_ratio * p.torque_constant / p.drum_radius
+        i = np.minimum(np.maximum(target, i_lo_v), i_hi_v)
+        np.multiply(i, self._powered, out=self.currents)
+        force_per_amp = self.efficiency() * (p.torque_constant * self._speed_gain)
         np.multiply(force_per_amp, self.currents, out=self.motor_forces)
-        coulomb = (
-            p.friction_coulomb
-            * self.friction_scale
-            / np.sqrt(L0_rate * L0_rate + self.friction_band**2)
+        coulomb = (p.friction_coulomb * self.friction_scale) / np.sqrt(
+            L0_rate * L0_rate + self.friction_band**2
         )
         viscous = p.friction_viscous * self.friction_scale
-        emf_slope = force_per_amp * p.torque_constant * speed_gain / p.winding_resistance
-        damping = coulomb + viscous + emf_slope * self.voltage_limited
+        damping = coulomb + viscous + (force_per_amp * self._emf_per_rate) * self.voltage_limited
         return -self.motor_forces - (coulomb + viscous) * L0_rate, damping

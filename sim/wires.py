@@ -38,6 +38,8 @@ __all__ = ["SimError", "WireSet", "MIN_STIFF_LENGTH"]
 
 Array = NDArray[np.float64]
 
+_ONES3 = np.ones(3)
+
 #: Free lengths below this use its stiffness, ``EA / 0.05`` = 6e5 N/m [m].
 MIN_STIFF_LENGTH = 0.05
 
@@ -54,9 +56,9 @@ class WireSet:
         wire: wire material parameters.
 
     After :meth:`update`, the per-wire arrays hold the current step's values:
-    :attr:`exit_points_in_world`, :attr:`lever_arms` (``R b_i``),
-    :attr:`directions` (``s_i``), :attr:`lengths` (``L_i``), :attr:`W` (6, m),
-    :attr:`stiffness`, :attr:`damping`, :attr:`tensions` and :attr:`active`.
+    :attr:`directions` (``s_i``, world), :attr:`lengths` (``L_i``), :attr:`W`
+    (6, m, paper eq. 1), :attr:`stiffness`, :attr:`damping`, :attr:`stretch`,
+    :attr:`tensions` and :attr:`active` (transmitting and taut).
     """
 
     def __init__(self, exit_points_in_body: ArrayLike, wire: WireParams) -> None:
@@ -69,9 +71,22 @@ class WireSet:
         self.anchors_in_world = np.zeros((m, 3))
         self.anchor_velocities_in_world = np.zeros((m, 3))
         self.stiffness_scale = 1.0  #: fault hook: EA multiplier
-        self.exit_points_in_world = np.zeros((m, 3))
-        self.lever_arms = np.zeros((m, 3))
         self.directions = np.zeros((m, 3))
+        self._sm = np.zeros((2 * m, 3))
+        b = self.exit_points_in_body
+        z = np.zeros(m)
+        skew = np.stack(
+            [
+                np.stack([z, -b[:, 2], b[:, 1]], axis=1),
+                np.stack([b[:, 2], z, -b[:, 0]], axis=1),
+                np.stack([-b[:, 1], b[:, 0], z], axis=1),
+            ],
+            axis=1,
+        )  # (m, 3, 3): [b_i]x
+        self._skew_exits = np.zeros((3 * m, 3 * m))  # block diagonal of the [b_i]x
+        for i in range(m):
+            self._skew_exits[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = skew[i]
+        self._anchors_moving = False
         self.lengths = np.zeros(m)
         self.W = np.zeros((6, m))
         self.stiffness = np.zeros(m)
@@ -80,6 +95,7 @@ class WireSet:
         self.tensions = np.zeros(m)
         self.active = np.zeros(m, dtype=bool)
         self._transmitting = np.zeros(m, dtype=bool)
+        self.any_transmitting = False
 
     def check_winch(self, winch: int) -> int:
         """Validate a winch index; returns it as ``int``."""
@@ -90,12 +106,18 @@ class WireSet:
             )
         return int(winch)
 
-    def attach(self, winch: int, anchor_in_world: ArrayLike) -> None:
-        """Tie wire ``winch`` to a fixed point [m, world] (the caller sets ``L0``)."""
-        i = self.check_winch(winch)
+    @staticmethod
+    def check_point(anchor_in_world: ArrayLike) -> Array:
+        """Validate an anchor point; returns it as a float (3,) array [m]."""
         anchor = np.asarray(anchor_in_world, dtype=float)
         if anchor.shape != (3,) or not np.all(np.isfinite(anchor)):
             raise SimError(f"anchor_in_world must be 3 finite numbers [m], got {anchor_in_world!r}")
+        return anchor
+
+    def attach(self, winch: int, anchor_in_world: ArrayLike) -> None:
+        """Tie wire ``winch`` to a fixed point [m, world] (the caller sets ``L0``)."""
+        i = self.check_winch(winch)
+        anchor = self.check_point(anchor_in_world)
         if self.broken[i]:
             raise SimError(f"wire {i} is broken and cannot be attached again")
         self.attached[i] = True
@@ -108,6 +130,7 @@ class WireSet:
         i = self.check_winch(winch)
         self.attached[i] = False
         self.anchor_velocities_in_world[i] = 0.0
+        self._anchors_moving = bool(np.any(self.anchor_velocities_in_world))
         self._refresh()
 
     def move_anchor(
@@ -126,11 +149,15 @@ class WireSet:
         i = self.check_winch(winch)
         if not self.attached[i]:
             raise SimError(f"wire {i} is not attached; attach it before moving its anchor")
-        self.anchors_in_world[i] = np.asarray(anchor_in_world, dtype=float)
+        self.anchors_in_world[i] = self.check_point(anchor_in_world)
         self.anchor_velocities_in_world[i] = np.asarray(velocity_in_world, dtype=float)
+        self._anchors_moving = bool(np.any(self.anchor_velocities_in_world))
 
     def _refresh(self) -> None:
         self._transmitting = self.attached & ~self.broken
+        self.any_transmitting = bool(self._transmitting.any())
+        self.tensions *= self._transmitting
+        self.active &= self._transmitting
 
     def distance(self, winch: int, R: Array, p: Array, anchor_in_world: ArrayLike) -> float:
         """Straight distance from the exit point of ``winch`` to a point [m]."""
@@ -146,20 +173,23 @@ class WireSet:
             twist_in_world: ``[v; omega]`` used for the damping term [m/s, rad/s].
             L0: unstretched free lengths [m]; L0_rate: their rates [m/s].
         """
-        np.matmul(self.exit_points_in_body, R.T, out=self.lever_arms)
-        np.add(self.lever_arms, p, out=self.exit_points_in_world)
-        d = self.anchors_in_world - self.exit_points_in_world
-        np.sqrt(np.einsum("ij,ij->i", d, d), out=self.lengths)
-        safe = np.maximum(self.lengths, 1e-9)
-        np.divide(d, safe[:, None], out=self.directions)
-        s, rho = self.directions, self.lever_arms
-        self.W[:3] = s.T
-        self.W[3] = rho[:, 1] * s[:, 2] - rho[:, 2] * s[:, 1]
-        self.W[4] = rho[:, 2] * s[:, 0] - rho[:, 0] * s[:, 2]
-        self.W[5] = rho[:, 0] * s[:, 1] - rho[:, 1] * s[:, 0]
-        length_rates = -(twist_in_world @ self.W) + np.einsum(
-            "ij,ij->i", s, self.anchor_velocities_in_world
-        )
+        # Geometry in body axes, then rotated: d_b = R^T (a - p) - b, s = R s_b and
+        # rho x s = R (b x s_b) (one constant skew tensor instead of per-step cross products).
+        d = (self.anchors_in_world - p) @ R
+        d -= self.exit_points_in_body
+        np.sqrt((d * d) @ _ONES3, out=self.lengths)
+        d /= np.maximum(self.lengths, 1e-9)[:, None]
+        m = self.num_wires
+        sm = self._sm
+        sm[:m] = d
+        sm[m:] = (self._skew_exits @ d.ravel()).reshape(m, 3)
+        sm_world = sm @ R.T
+        self.directions = sm_world[:m]
+        self.W[:3] = self.directions.T
+        self.W[3:] = sm_world[m:].T
+        length_rates = -(twist_in_world @ self.W)
+        if self._anchors_moving:
+            length_rates += np.einsum("ij,ij->i", self.directions, self.anchor_velocities_in_world)
         inv_l0 = 1.0 / np.maximum(L0, MIN_STIFF_LENGTH)
         np.multiply(self.params.axial_stiffness * self.stiffness_scale, inv_l0, out=self.stiffness)
         np.multiply(self.params.axial_damping, inv_l0, out=self.damping)
@@ -169,13 +199,18 @@ class WireSet:
         self.active &= raw > 0.0
         np.multiply(raw, self.active, out=self.tensions)
 
+    def exit_points_in_world(self, R: Array, p: Array) -> Array:
+        """Exit points ``p + R b_i`` (m, 3) [m]."""
+        return self.exit_points_in_body @ R.T + p
+
     def break_overloaded(self) -> list[int]:
         """Break every transmitting wire above the breaking strength; returns their winches."""
         over = self._transmitting & (self.tensions > self.params.breaking_strength)
         if not over.any():
             return []
         self.broken |= over
-        self._refresh()
+        self._transmitting = self.attached & ~self.broken
+        self.any_transmitting = bool(self._transmitting.any())
         return [int(i) for i in np.flatnonzero(over)]
 
     def elastic_energy(self) -> float:

@@ -167,7 +167,7 @@ class SimWorld:
         self._applied_mass_scale = 1.0
         self._props = self._body_props
         self._robot_corners = robot.corners_in_body
-        self.contact_points_in_body = self._robot_corners
+        self._set_contact_points(self._robot_corners)
         # state
         R0 = matrix_from_rpy(np.asarray(start_rpy, dtype=float))
         if start_position is None:
@@ -267,24 +267,37 @@ class SimWorld:
             )
         self._props = props
 
+    def _set_contact_points(self, points_in_body: Array) -> None:
+        self.contact_points_in_body = points_in_body
+        #: bounding radius of the contact points about the body centre [m]
+        self.contact_radius = float(np.max(np.linalg.norm(points_in_body, axis=1)))
+
     def _substep(self, h: float, t: float) -> None:
         self._integrator.step(h)
-        for i in self.wires.break_overloaded():
-            self._event(t, "wire_break", winch=i, tension=float(self.wires.tensions[i]))
-        for i in np.flatnonzero(self._integrator.stop_reached):
-            kind = "end_of_wire" if self.L0[i] >= self.wire_capacity else "wire_fully_wound"
-            self._event(t, kind, winch=int(i), length=float(self.L0[i]))
+        wires = self.wires
+        if wires.any_transmitting:
+            for i in wires.break_overloaded():
+                self._event(t, "wire_break", winch=i, tension=float(wires.tensions[i]))
+                wires.tensions[i] = 0.0
+        stops = self._integrator.stop_reached
+        if stops.any():
+            for i in np.flatnonzero(stops):
+                kind = "end_of_wire" if self.L0[i] >= self.wire_capacity else "wire_fully_wound"
+                self._event(t, kind, winch=int(i), length=float(self.L0[i]))
         contact = self._integrator.contact
-        touching = np.zeros_like(self._touching)
-        if contact is not None:
-            touching[np.unique(contact.surfaces)] = True
-        onset = touching & ~self._touching & (t - self._contact_last >= CONTACT_DEBOUNCE)
-        for s in np.flatnonzero(onset):
-            self._event(t, "contact_onset", surface=self.surfaces.names[int(s)])
-        self._contact_last[touching] = t
-        self._touching = touching
+        if contact is not None or self._touching.any():
+            touching = np.zeros_like(self._touching)
+            if contact is not None:
+                touching[contact.surfaces] = True
+            onset = touching & ~self._touching & (t - self._contact_last >= CONTACT_DEBOUNCE)
+            if onset.any():
+                for s in np.flatnonzero(onset):
+                    self._event(t, "contact_onset", surface=self.surfaces.names[int(s)])
+            self._contact_last[touching] = t
+            self._touching = touching
         for box in self.payloads.values():
-            box.step(h, self.surfaces, self.gravity)
+            if not box.resting:
+                box.step(h, self.surfaces, self.gravity)
 
     def _event(self, t: float, kind: str, **fields: Any) -> None:
         self.events.append({"t": round(t, 9), "kind": kind, **fields})
@@ -304,14 +317,17 @@ class SimWorld:
                 reach of the wire on the drum.
         """
         i = self.wires.check_winch(winch)
-        distance = self.wires.distance(i, self.rotation, self.position, anchor_in_world)
+        anchor = self.wires.check_point(anchor_in_world)
+        if self.wires.broken[i]:
+            raise SimError(f"wire {i} is broken and cannot be attached again")
+        distance = self.wires.distance(i, self.rotation, self.position, anchor)
         length = distance + float(slack)
         if not 0.0 < length <= self.wire_capacity:
             raise SimError(
                 f"cannot attach wire {i}: it needs {length:.3f} m of free wire (distance "
                 f"{distance:.3f} m + slack {slack} m) but the drum holds 0..{self.wire_capacity} m"
             )
-        self.wires.attach(i, anchor_in_world)
+        self.wires.attach(i, anchor)
         self.L0[i] = length
         self._L0_previous[i] = length
         self._x[6 + i] = 0.0
@@ -369,8 +385,8 @@ class SimWorld:
         del self.payloads[name]
         self._hooked = payload
         self._update_mass_properties()
-        self.contact_points_in_body = np.vstack(
-            [self._robot_corners, box_corners(payload.size, payload.hook_offset_in_body)]
+        self._set_contact_points(
+            np.vstack([self._robot_corners, box_corners(payload.size, payload.hook_offset_in_body)])
         )
         M_new = compute_mass_matrix(self._props, self.rotation)
         for x in (self._x, self._x_now):
@@ -390,7 +406,7 @@ class SimWorld:
         self.payloads[payload.name] = FreeBox.released(payload.name, payload.size, pose)
         self._hooked = None
         self._update_mass_properties()
-        self.contact_points_in_body = self._robot_corners
+        self._set_contact_points(self._robot_corners)
         self._event(self._now, "payload_released", payload=payload.name)
         return payload.name
 
@@ -454,7 +470,7 @@ class SimWorld:
                 "quat_xyzw": quat_xyzw_from_matrix(T[:3, :3]).tolist(),
                 "hooked": True,
             }
-        exits = self.rotation @ self.robot.exit_points_in_body.T
+        exits = wires.exit_points_in_world(self.rotation, self.position)
         return {
             "t": self._now,
             "position_in_world": self.position.tolist(),
@@ -472,7 +488,7 @@ class SimWorld:
                 wires.anchors_in_world[i].tolist() if wires.attached[i] else None
                 for i in range(self.num_winches)
             ],
-            "exit_points_in_world": (exits.T + self.position).tolist(),
+            "exit_points_in_world": exits.tolist(),
             "contact_forces": self._integrator.contact_normal_forces.tolist(),
             "payloads": payloads,
         }
