@@ -73,8 +73,8 @@ def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
     size = robot.size if robot is not None else 0.26
     start = _start(r, size)
     environment = _environment(r, robot, start)
-    wires = _wires(r, robot, environment)
-    steps = _steps(r, wires, environment, robot, control)
+    wires, declared = _wires(r, robot, environment)
+    steps = _steps(r, declared, environment, robot, control)
     r.finish()
     problems.raise_if_any(MissionError)
     return Mission(
@@ -277,7 +277,9 @@ def _environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Environment
     )
 
 
-def _wires(r: Reader, robot: Robot | None, env: Environment) -> tuple[WireSpec, ...]:
+def _wires(r: Reader, robot: Robot | None, env: Environment):
+    """The wire layout, and every declared wire name (also of wires with errors, so
+    steps naming them are not reported a second time)."""
     anchors = env.anchor_points()
     out: list[WireSpec] = []
     names: set[str] = set()
@@ -290,11 +292,13 @@ def _wires(r: Reader, robot: Robot | None, env: Environment) -> tuple[WireSpec, 
         anchor = w.string("anchor", None)
         position = w.vector("anchor_position", 3, None, unit="m")
         w.finish()
+        if isinstance(w.data.get("name"), str):
+            names.add(w.data["name"])
         if winch is None or name is None:
             continue
         if winch in winches:
             w.error(f"winch {winch} is used by two wires", "winch")
-        if name in names:
+        if name in [x.name for x in out]:
             w.error(f"wire name {name!r} is used twice", "name")
         winches.add(winch)
         names.add(name)
@@ -308,14 +312,13 @@ def _wires(r: Reader, robot: Robot | None, env: Environment) -> tuple[WireSpec, 
                 continue
             position = anchors[anchor]
         out.append(WireSpec(name, winch, anchor, np.asarray(position, dtype=float)))
-    return tuple(out)
+    return tuple(out), sorted(names, key=lambda n: n)
 
 
 _COMMON = ("name", "timeout", "on_failure", "retries")
 
 
-def _steps(r: Reader, wires, env: Environment, robot, control: ControlSpec) -> tuple:
-    wire_names = [w.name for w in wires]
+def _steps(r: Reader, wire_names, env: Environment, robot, control: ControlSpec) -> tuple:
     f_min = control.f_min if control.f_min is not None else (robot.f_min if robot else 5.0)
     f_max = control.f_max if control.f_max is not None else (robot.f_max if robot else 180.0)
     ctx = {"wires": wire_names, "env": env, "f_min": f_min, "f_max": f_max}
