@@ -81,8 +81,9 @@ class Integrator:
 
     def _body_matrix(self, props, cl: float, ca: float, kick: float) -> Array:
         """``M_b + kick D_air,b`` in body axes, cached per mass properties and kick."""
-        key = (id(props), cl, ca)
-        if key != self._cache_key:
+        key = (props, cl, ca)  # holding props keeps the identity check valid
+        cached = self._cache_key
+        if cached is None or cached[0] is not props or cached[1:] != key[1:]:
             self._cache_key = key
             self._body_matrices = {}
             M_b = compute_mass_matrix(props, np.eye(3))
