@@ -90,3 +90,31 @@ def test_hanging_body_settles_to_independent_equilibrium(
     residual = W @ tensions + gravity_wrench
     assert np.max(np.abs(residual[:3])) < 0.01 * robot.mass * GRAVITY * 0.01
     assert np.max(np.abs(residual[3:])) < 1e-3
+
+
+def test_single_wire_hangs_the_com_below_the_exit_point(robot, empty_env):
+    """Hanging from one corner wire (air damping raised to settle the swing), the
+    body turns until the wire's line passes
+    through the CoM (10 mm below the centre): the CoM's distance from the line
+    anchor-exit is below 1e-5 m, while the centre's is clearly not zero."""
+    world = SimWorld(
+        robot, empty_env, start_position=(0.0, 0.0, 1.0), aero_linear_damping=20.0,
+        aero_angular_damping=0.2,
+    )  # fmt: skip
+    anchor = np.array([0.13, 0.13, 1.6])
+    world.attach_wire(0, anchor, slack=0.0)
+    world.sleep_until(8.0)
+    truth = world.truth()
+    R = matrix_from_quat_xyzw(truth["quat_xyzw"])
+    p = np.array(truth["position_in_world"])
+    exit_point = np.array(truth["exit_points_in_world"][0])
+    line = (anchor - exit_point) / np.linalg.norm(anchor - exit_point)
+
+    def off_line(point):
+        d = point - exit_point
+        return np.linalg.norm(d - (d @ line) * line)
+
+    assert abs(line[2]) == pytest.approx(1.0, abs=1e-9)  # the wire hangs plumb
+    assert off_line(p + R @ robot.com_in_body) < 1e-5
+    assert off_line(p) > 1e-3  # the centre is not on the line: the offset matters
+    assert truth["tensions"][0] == pytest.approx(robot.mass * GRAVITY, rel=1e-4)
