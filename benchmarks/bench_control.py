@@ -24,9 +24,9 @@ def _path(n: int):
     return z, yaw
 
 
-def _bench(layout: WireLayout, n: int, label: str) -> list[dict]:
+def _bench(layout: WireLayout, n: int, label: str, solver: str = "osqp") -> list[dict]:
     robot = load_robot()
-    ctrl = PoseController(robot, layout)
+    ctrl = PoseController(robot, layout, tension_solver=solver)
     z, yaw = _path(n)
     zero = np.zeros(3)
     states, refs = [], []
@@ -57,23 +57,20 @@ def _bench(layout: WireLayout, n: int, label: str) -> list[dict]:
             )
         )
     step = time_calls(lambda i: ctrl.step(states[i % n], refs[i % n]), n)
-    solves = []
     W = ctrl.geometry.W
     wrenches = []
     for k in range(n):
         ctrl.step(states[k], refs[k])
         wrenches.append((W.copy(), ctrl.output.reference.copy()))
     solve = time_calls(lambda i: ctrl.solver.solve(*wrenches[i % n]), n)
-    solves.append(solve)
     m = layout.num_wires
     goal_step = "<= 100 us median, <= 250 us p99" if m == 8 else ""
+    suffix = "" if solver == "osqp" else f"_{solver}"
+    note = {"osqp": "OSQP, polished, warm-started", "quadprog": "quadprog, dual active set"}
     return [
-        row(f"controller_step_m{m}", step, goal_step, label),
+        row(f"controller_step_m{m}{suffix}", step, goal_step, f"{label}, {solver}"),
         row(
-            f"tension_solve_osqp_m{m}",
-            solve,
-            "<= 30 us median" if m == 8 else "",
-            "OSQP, polished, warm-started",
+            f"tension_solve_{solver}_m{m}", solve, "<= 30 us median" if m == 8 else "", note[solver]
         ),
     ]
 
@@ -82,4 +79,8 @@ def run(quick: bool = False) -> list[dict]:
     n = 500 if quick else 4000
     layout = frame_8wire_layout()
     four = WireLayout((0, 1, 2, 3), layout.anchors_in_world[:4])
-    return _bench(layout, n, "frame layout, lift path") + _bench(four, n, "4 wires")
+    rows = []
+    for solver in ("osqp", "quadprog"):
+        rows += _bench(layout, n, "frame layout, lift path", solver)
+        rows += _bench(four, n, "4 wires", solver)
+    return rows

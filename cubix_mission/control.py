@@ -87,11 +87,13 @@ class ControlOutput:
 def _build_command(
     num_winches: int, winches: tuple[int, ...], currents: Array, info: dict[str, Any]
 ) -> WinchCommand:
-    cmd = WinchCommand(np.zeros(num_winches), np.full(num_winches, int(WinchMode.BRAKE)), info=info)
-    idx = list(winches)
-    cmd.currents[idx] = currents
-    cmd.modes[idx] = int(WinchMode.CURRENT)
-    return cmd
+    """A fresh command (consumers may keep it): layout winches in CURRENT mode,
+    the others braked."""
+    modes = np.full(num_winches, int(WinchMode.BRAKE))
+    all_currents = np.zeros(num_winches)
+    all_currents[winches,] = currents
+    modes[winches,] = int(WinchMode.CURRENT)
+    return WinchCommand(all_currents, modes, info=info)
 
 
 class PoseController:
@@ -105,6 +107,8 @@ class PoseController:
         weight: Lambda of the tension QP (default :func:`~cubix_mission.tension.default_weight`).
         feedforward: add the rigid-body acceleration feedforward.
         f_min, f_max: tension bounds [N] (default: the robot's).
+        tension_solver: ``"osqp"`` (reference) or ``"quadprog"`` (exact, faster), see
+            :class:`~cubix_mission.tension.TensionSolver`.
     """
 
     def __init__(
@@ -118,6 +122,7 @@ class PoseController:
         feedforward: bool = True,
         f_min: float | None = None,
         f_max: float | None = None,
+        tension_solver: str = "osqp",
     ) -> None:
         if rate_hz <= 0 or not np.isfinite(rate_hz):
             raise ValueError(f"rate_hz must be positive, got {rate_hz!r}")
@@ -133,11 +138,20 @@ class PoseController:
         self.geometry = WireGeometry(
             layout.exit_points(robot.exit_points_in_body), layout.anchors_in_world
         )
-        self.solver = TensionSolver(layout.num_wires, self.f_min, self.f_max, weight)
+        self.solver = TensionSolver(
+            layout.num_wires, self.f_min, self.f_max, weight, method=tension_solver
+        )
         self.compensator = WinchCompensator(robot.winch, layout.num_wires)
         self.integral = np.zeros(6)
         self.output = ControlOutput()
         self._winch_idx = list(layout.winches)
+        g = self.gains
+        self._kp = np.array([g.kp] * 3 + [g.kp_rot] * 3)
+        self._ki = np.array([g.ki] * 3 + [g.ki_rot] * 3)
+        self._kd = np.array([g.kd] * 3 + [g.kd_rot] * 3)
+        self._ilim = np.array([g.integral_limit] * 3 + [g.integral_limit_rot] * 3)
+        self._e, self._ev = np.zeros(6), np.zeros(6)
+        self._twist, self._acc = np.zeros(6), np.zeros(6)
 
     def reset(self) -> None:
         """Clear the integrators (at the start of a move)."""
@@ -159,22 +173,25 @@ class PoseController:
                 ``angular_acceleration`` (world frame, SI), e.g.
                 :class:`cubix_mission.trajectory.Reference`.
         """
-        g = self.gains
         out = self.output
         R = matrix_from_quat_xyzw(state.quat_xyzw)
         p = state.position_in_world
-        e = np.empty(6)
-        e[:3] = reference.position - p
+        e, ev, twist, acc = self._e, self._ev, self._twist, self._acc
+        np.subtract(reference.position, p, out=e[:3])
         e[3:] = log_so3(reference.rotation @ R.T)
-        ev = np.empty(6)
-        ev[:3] = reference.linear_velocity - state.linear_velocity_in_world
-        ev[3:] = reference.angular_velocity - state.angular_velocity_in_world
+        twist[:3] = reference.linear_velocity
+        twist[3:] = reference.angular_velocity
+        acc[:3] = reference.linear_acceleration
+        acc[3:] = reference.angular_acceleration
+        ev[:3] = state.linear_velocity_in_world
+        ev[3:] = state.angular_velocity_in_world
+        np.subtract(twist, ev, out=ev)
 
         fb = out.feedback
-        fb[:3] = g.kp * e[:3] + g.ki * self.integral[:3] + g.kd * ev[:3]
-        fb[3:] = g.kp_rot * e[3:] + g.ki_rot * self.integral[3:] + g.kd_rot * ev[3:]
+        np.multiply(self._kp, e, out=fb)
+        fb += self._ki * self.integral
+        fb += self._kd * ev
         if self.feedforward:
-            acc = np.concatenate([reference.linear_acceleration, reference.angular_acceleration])
             fb += self.body.spatial_inertia_in_world(R) @ acc
         out.gravity[:] = self.body.gravity_wrench(R, p)
         np.add(fb, out.gravity, out=out.reference)
@@ -182,9 +199,7 @@ class PoseController:
         self.geometry.update(R, p)
         sol = self.solver.solve(self.geometry.W, out.reference)
 
-        ref_twist = np.concatenate([reference.linear_velocity, reference.angular_velocity])
-        ref_acc = np.concatenate([reference.linear_acceleration, reference.angular_acceleration])
-        ldd = self.geometry.accelerations(ref_twist, ref_acc)
+        ldd = self.geometry.accelerations(twist, acc)
         speeds = state.wire_speeds[self._winch_idx]
         f_final = self.compensator.compensate(sol.tensions, speeds, ldd)
         currents = self.compensator.currents_from(f_final)
@@ -195,12 +210,8 @@ class PoseController:
             and not self.compensator.clamped.any()
         )
         if integrating:
-            self.integral[:3] = np.clip(
-                self.integral[:3] + e[:3] * self.dt, -g.integral_limit, g.integral_limit
-            )
-            self.integral[3:] = np.clip(
-                self.integral[3:] + e[3:] * self.dt, -g.integral_limit_rot, g.integral_limit_rot
-            )
+            self.integral += e * self.dt
+            np.clip(self.integral, -self._ilim, self._ilim, out=self.integral)
         out.tension = sol
         out.tension_reference = sol.tensions
         out.tension_final = f_final

@@ -48,10 +48,6 @@ _LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
 _LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
 
 
-def _skew(v: Array) -> Array:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
 @dataclass(frozen=True)
 class WireLayout:
     """Which winch is tied to which anchor point.
@@ -209,6 +205,10 @@ class WireGeometry:
         self.directions = np.zeros((m, 3))
         self.lever_arms = np.zeros((m, 3))
         self._d = np.zeros((m, 3))
+        self._omega_t = np.zeros((3, 3))  # [omega]x transposed
+        self._accel_t = np.zeros((3, 3))  # ([alpha]x + [omega]x^2) transposed
+        self._omega_t = np.zeros((3, 3))  # [omega]x transposed
+        self._accel_t = np.zeros((3, 3))  # ([alpha]x + [omega]x^2) transposed
 
     def set_anchors(self, anchors_in_world: ArrayLike) -> None:
         self.anchors_in_world[:] = _check_points("anchors_in_world", anchors_in_world)
@@ -229,12 +229,21 @@ class WireGeometry:
     def accelerations(self, twist_in_world: Array, acceleration_in_world: Array) -> Array:
         """Wire accelerations for the last :meth:`update`, see :func:`wire_accelerations`."""
         rho, s = self.lever_arms, self.directions
-        Omega = _skew(twist_in_world[3:])
-        # omega x rho_i = rho_i @ Omega^T; alpha x rho + omega x (omega x rho) likewise.
-        u = twist_in_world[:3] + rho @ Omega.T
-        udot = (
-            acceleration_in_world[:3] + rho @ (_skew(acceleration_in_world[3:]) + Omega @ Omega).T
-        )
+        w0, w1, w2 = twist_in_world[3:]
+        a0, a1, a2 = acceleration_in_world[3:]
+        # omega x rho_i = rho_i @ [omega]x^T and alpha x rho_i + omega x (omega x rho_i)
+        # = rho_i @ ([alpha]x + [omega]x^2)^T: both transposes filled in place.
+        Om = self._omega_t
+        Om[0, 1], Om[0, 2], Om[1, 0], Om[1, 2], Om[2, 0], Om[2, 1] = w2, -w1, -w2, w0, w1, -w0
+        M = self._accel_t
+        M[0, 0], M[1, 1], M[2, 2] = -(w1 * w1 + w2 * w2), -(w0 * w0 + w2 * w2), -(w0 * w0 + w1 * w1)
+        M[0, 1], M[0, 2] = w0 * w1 + a2, w0 * w2 - a1
+        M[1, 0], M[1, 2] = w0 * w1 - a2, w1 * w2 + a0
+        M[2, 0], M[2, 1] = w0 * w2 + a1, w1 * w2 - a0
+        u = rho @ Om
+        u += twist_in_world[:3]
+        udot = rho @ M
+        udot += acceleration_in_world[:3]
         su = np.einsum("ij,ij->i", s, u)
         return (np.einsum("ij,ij->i", u, u) - su * su) / self.lengths - np.einsum(
             "ij,ij->i", s, udot

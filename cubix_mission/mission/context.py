@@ -133,6 +133,7 @@ class RunContext:
                 gains=c.gains,
                 rate_hz=c.rate_hz,
                 feedforward=c.feedforward,
+                tension_solver=c.tension_solver,
                 f_min=self.f_min,
                 f_max=self.f_max,
             )

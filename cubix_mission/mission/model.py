@@ -99,6 +99,7 @@ class ControlSpec:
     f_min: float | None = None
     f_max: float | None = None
     feedforward: bool = True
+    tension_solver: str = "osqp"
 
 
 @dataclass(frozen=True)

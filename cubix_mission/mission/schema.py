@@ -122,6 +122,7 @@ def _control(r: Reader) -> ControlSpec:
     if f_min is not None and f_max is not None and f_min >= f_max:
         c.error(f"f_min ({f_min} N) must be below f_max ({f_max} N)", "f_min")
     feedforward = c.boolean("feedforward", True)
+    solver = c.string("tension_solver", "osqp", choices=["osqp", "quadprog"])
     gains = PidGains()
     g = c.section("gains", required=False)
     if g is not None:
@@ -130,7 +131,7 @@ def _control(r: Reader) -> ControlSpec:
         if all(v is not None for v in values.values()):
             gains = PidGains(**values)
     c.finish()
-    return ControlSpec(rate or 1000.0, gains, f_min, f_max, bool(feedforward))
+    return ControlSpec(rate or 1000.0, gains, f_min, f_max, bool(feedforward), solver or "osqp")
 
 
 def _log(r: Reader) -> LogSpec:

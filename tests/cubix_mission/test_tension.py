@@ -42,25 +42,28 @@ def exact_tensions(W, w, lam, lo=F_MIN, hi=F_MAX):
     return out
 
 
+@pytest.mark.parametrize("method", ["osqp", "quadprog"])
 @pytest.mark.parametrize("seed", range(40))
-def test_matches_exact_solver(seed):
+def test_matches_exact_solver(seed, method):
     rng = np.random.default_rng(seed)
     W = frame_W(rng)
     w = np.array([0, 0, 54.0, 0, 0, 0]) + rng.normal(0, 20, 6) * [1, 1, 1, 0.2, 0.2, 0.2]
     if seed % 4 == 0:
         w *= 6  # some unreachable wrenches, with saturated wires
-    solver = TensionSolver(8, F_MIN, F_MAX)
+    solver = TensionSolver(8, F_MIN, F_MAX, method=method)
     sol = solver.solve(W, w)
     ref = exact_tensions(W, w, default_weight())
+    assert solver.fallbacks == 0
     np.testing.assert_allclose(sol.tensions, ref, atol=1e-3)
     assert np.all(sol.tensions >= F_MIN) and np.all(sol.tensions <= F_MAX)
     np.testing.assert_allclose(sol.achieved, W @ sol.tensions, atol=1e-12)
     np.testing.assert_allclose(sol.residual, w - W @ sol.tensions, atol=1e-12)
 
 
-def test_reachable_wrench_has_negligible_residual_and_is_warm_started():
+@pytest.mark.parametrize("method", ["osqp", "quadprog"])
+def test_reachable_wrench_has_negligible_residual(method):
     rng = np.random.default_rng(1)
-    solver = TensionSolver(8, F_MIN, F_MAX)
+    solver = TensionSolver(8, F_MIN, F_MAX, method=method)
     for _ in range(50):
         W = frame_W(rng)
         f0 = rng.uniform(20, 150, 8)
@@ -70,10 +73,11 @@ def test_reachable_wrench_has_negligible_residual_and_is_warm_started():
         assert np.linalg.norm(sol.residual[3:]) < 0.0005  # N m
 
 
-def test_unreachable_wrench_reports_instead_of_raising():
+@pytest.mark.parametrize("method", ["osqp", "quadprog"])
+def test_unreachable_wrench_reports_instead_of_raising(method):
     rng = np.random.default_rng(2)
     W = frame_W(rng)
-    solver = TensionSolver(8, F_MIN, F_MAX)
+    solver = TensionSolver(8, F_MIN, F_MAX, method=method)
     sol = solver.solve(W, np.array([0, 0, 3000.0, 0, 0, 0]))  # 8 * 180 N cannot lift 3 kN
     assert sol.status is TensionStatus.UNREACHABLE
     assert sol.saturated_high.any()
@@ -92,6 +96,8 @@ def test_bad_inputs_raise_clearly():
         TensionSolver(8, 10.0, 5.0)
     with pytest.raises(ValueError, match="wires cannot push"):
         TensionSolver(8, -1.0, 5.0)
+    with pytest.raises(ValueError, match="method must be"):
+        TensionSolver(8, 1.0, 5.0, method="cvxpy")
     with pytest.raises(ValueError, match="1 to 16"):
         TensionSolver(0, 1.0, 5.0)
     with pytest.raises(ValueError, match="positive finite"):
@@ -110,3 +116,21 @@ def test_bad_inputs_raise_clearly():
     W = frame_W(rng)
     f0 = rng.uniform(20, 150, 8)
     assert solver.solve(W, W @ f0).status is TensionStatus.OPTIMAL
+
+
+def test_both_methods_agree_along_a_path_and_after_bound_changes():
+    rng = np.random.default_rng(9)
+    a = TensionSolver(8, F_MIN, F_MAX, method="osqp")
+    b = TensionSolver(8, F_MIN, F_MAX, method="quadprog")
+    for k in range(200):
+        if k == 100:
+            a.set_bounds(10.0, 120.0)
+            b.set_bounds(10.0, 120.0)
+        W = frame_W(rng)
+        w = np.array([0, 0, 54.0, 0, 0, 0]) + rng.normal(0, 30, 6) * [1, 1, 1, 0.2, 0.2, 0.2]
+        sa, sb = a.solve(W, w), b.solve(W, w)
+        np.testing.assert_allclose(sa.tensions, sb.tensions, atol=1e-3)
+        # OSQP may stop at its iteration cap on an unreachable wrench (INACCURATE) where
+        # the exact active-set method finishes; the tensions agree either way.
+        assert sa.status is sb.status or sa.status is TensionStatus.INACCURATE
+        assert sb.tensions.min() >= b.f_min.min() - 1e-9
