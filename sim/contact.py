@@ -27,6 +27,7 @@ it in free fall (kinematically, keeping their yaw).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +54,7 @@ class Surfaces:
         self._lo = np.array([np.asarray(p.center[:2]) - 0.5 * np.asarray(p.size) for p in plats])
         self._hi = np.array([np.asarray(p.center[:2]) + 0.5 * np.asarray(p.size) for p in plats])
         self._top = np.array([p.top for p in plats])
+        self.flat = not plats  #: ground only
         #: highest surface [m]: points above it cannot touch anything
         self.highest = max([float(self.ground.height), *self._top.tolist()])
 
@@ -130,45 +132,54 @@ class ContactModel:
         """Contacts of ``points_in_body`` at pose ``(R, p)`` and twist; None if none touch."""
         lever = points_in_body @ R.T
         points = lever + p
-        height, surface = self.surfaces.support(points)
-        depth = height - points[:, 2]
-        touching = depth > 0.0
-        if not touching.any():
+        if self.surfaces.flat:  # ground only: no support search
+            depth = self.surfaces.ground.height - points[:, 2]
+            surface = None
+        else:
+            height, surface = self.surfaces.support(points)
+            depth = height - points[:, 2]
+        touching = np.flatnonzero(depth > 0.0)
+        if touching.size == 0:
             return None
-        idx = np.flatnonzero(touching)
-        r, delta = lever[idx], depth[idx]
-        v, w = twist[:3], twist[3:]
-        # point velocity u = v + omega x r
-        ux = v[0] + w[1] * r[:, 2] - w[2] * r[:, 1]
-        uy = v[1] + w[2] * r[:, 0] - w[0] * r[:, 2]
-        uz = v[2] + w[0] * r[:, 1] - w[1] * r[:, 0]
-        normal = np.maximum(self.stiffness * delta - self.damping * uz, 0.0)
-        keep = normal > 0.0
-        if not keep.any():
-            return None
-        idx, r, normal = idx[keep], r[keep], normal[keep]
-        ux, uy, uz = ux[keep], uy[keep], uz[keep]
-        n = idx.size
-        zeros, ones = np.zeros(n), np.ones(n)
-        rows = np.empty((3 * n, 6))
-        # normal rate: d(delta)/dt = -u_z  -> row -[e_z, r x e_z]
-        rows[0::3] = -np.column_stack([zeros, zeros, ones, r[:, 1], -r[:, 0], zeros])
-        rows[1::3] = np.column_stack([ones, zeros, zeros, zeros, r[:, 2], -r[:, 1]])
-        rows[2::3] = np.column_stack([zeros, ones, zeros, -r[:, 2], zeros, r[:, 0]])
+        # Few points touch: plain Python floats are faster than many tiny array ops.
+        vx, vy, vz, wx, wy, wz = twist.tolist()
+        k, c = self.stiffness, self.damping
         mu = self.friction * self.friction_scale
-        d_t = mu * normal / np.sqrt(ux * ux + uy * uy + self.friction_band**2)
-        coefficients = np.empty(3 * n)
-        coefficients[0::3] = self.damping
-        coefficients[1::3] = d_t
-        coefficients[2::3] = d_t
-        forces = np.empty(3 * n)
-        forces[0::3] = normal
-        forces[1::3] = d_t * ux
-        forces[2::3] = d_t * uy
+        eps2 = self.friction_band**2
+        rows, coefficients, forces, kept = [], [], [], []
+        for i, (rx, ry, rz), delta in zip(
+            touching.tolist(), lever[touching].tolist(), depth[touching].tolist(), strict=True
+        ):
+            ux = vx + wy * rz - wz * ry  # point velocity u = v + omega x r
+            uy = vy + wz * rx - wx * rz
+            uz = vz + wx * ry - wy * rx
+            normal = k * delta - c * uz
+            if normal <= 0.0:  # separating faster than the spring pushes
+                continue
+            d_t = mu * normal / math.sqrt(ux * ux + uy * uy + eps2)
+            # normal rate d(delta)/dt = -u_z: row -[e_z, r x e_z]; tangents [e_x, r x e_x], ...
+            rows += (
+                (0.0, 0.0, -1.0, -ry, rx, 0.0),
+                (1.0, 0.0, 0.0, 0.0, rz, -ry),
+                (0.0, 1.0, 0.0, -rz, 0.0, rx),
+            )
+            coefficients += (c, d_t, d_t)
+            forces += (normal, d_t * ux, d_t * uy)
+            kept.append(i)
+        n = len(kept)
+        if n == 0:
+            return None
+        idx = np.array(kept)
         clamped = np.zeros(3 * n, dtype=bool)
         clamped[0::3] = True
         return ContactRows(
-            rows, coefficients, forces, clamped, np.repeat(np.arange(n), 3), surface[idx], idx
+            np.array(rows),
+            np.array(coefficients),
+            np.array(forces),
+            clamped,
+            np.repeat(np.arange(n), 3),
+            np.zeros(n, dtype=np.int64) if surface is None else surface[idx],
+            idx,
         )
 
 
