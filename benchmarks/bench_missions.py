@@ -1,0 +1,78 @@
+"""Closed-loop real-time factor of each shipped mission (controller at 1 kHz, logging on)."""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+from cubix_mission.backends import create_backend
+from cubix_mission.log import RunLogger, run_metadata
+from cubix_mission.mission.executor import Executor
+from cubix_mission.mission.schema import load_mission
+from cubix_mission.mission.telemetry import Telemetry
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+
+
+def _run(path: Path, log: Path | None) -> tuple[float, float, list[float]]:
+    mission = load_mission(path)
+    backend, world = create_backend(
+        mission.backend,
+        mission.robot,
+        mission.environment,
+        seed=mission.seed,
+        start_position=mission.start.position,
+        start_rpy=mission.start.rpy,
+    )
+    telemetry = None
+    logger = None
+    if log is not None:
+        logger = RunLogger(
+            log,
+            metadata=run_metadata(
+                mission_file=str(path),
+                mission_text=mission.text,
+                robot=mission.robot,
+                environment=mission.environment,
+                seed=mission.seed,
+            ),
+        )
+        logger.open()
+        telemetry = Telemetry(logger, mission, world.truth)
+    t0 = time.perf_counter()
+    result = Executor(mission, backend, world, site=world, telemetry=telemetry).run()
+    wall = time.perf_counter() - t0
+    if logger is not None:
+        logger.close()
+    return result.duration, wall, result.control_step_us
+
+
+def run(quick: bool = False) -> list[dict]:
+    rows = []
+    goals = {"frame_8wire": ">= 20x real time", "flying_anchors": ">= 2x real time"}
+    for path in sorted(MISSIONS.glob("*.yaml")):
+        if quick and path.stem != "outdoor_trees":
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            sim_logged, wall_logged, _ = _run(path, Path(tmp) / "run.mcap")
+        sim_bare, wall_bare, _ = _run(path, None)
+        rows.append(
+            {
+                "name": f"mission_{path.stem}_realtime_factor",
+                "value": sim_logged / wall_logged,
+                "unit": "x real time",
+                "goal": goals.get(path.stem, ""),
+                "note": f"{sim_logged:.1f} s simulated in {wall_logged:.1f} s wall, logging on",
+            }
+        )
+        rows.append(
+            {
+                "name": f"mission_{path.stem}_logging_overhead",
+                "value": 100.0 * (wall_logged - wall_bare) / wall_bare,
+                "unit": "% of wall time",
+                "goal": "<= 10 %",
+                "note": f"{wall_bare:.1f} s wall without a log",
+            }
+        )
+    return rows
