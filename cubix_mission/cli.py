@@ -42,8 +42,17 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=int, help="override the mission's seed")
     run.add_argument("--backend", help="override the mission's backend (default: sim)")
     run.add_argument("--quiet", action="store_true", help="print only the summary")
+    run.add_argument(
+        "--force",
+        action="store_true",
+        help="run even if the preflight check finds the mission unflyable",
+    )
 
-    check = sub.add_parser("check", help="validate a mission file")
+    check = sub.add_parser(
+        "check",
+        help="validate a mission file and check it is flyable (exit 0 flyable, "
+        "1 not flyable, 2 malformed)",
+    )
     check.add_argument("mission", type=Path, help="mission YAML file")
     return parser
 
@@ -76,12 +85,16 @@ def main(argv: list[str] | None = None) -> int:
 def _check(args) -> int:
     from cubix_mission.mission.schema import load_mission
 
+    from cubix_mission.preflight import check_mission
+
     mission = load_mission(args.mission)
     print(
-        f"{args.mission}: ok ({mission.name}: {len(mission.steps)} steps, "
+        f"{args.mission}: valid ({mission.name}: {len(mission.steps)} steps, "
         f"{len(mission.wires)} wires, backend {mission.backend})"
     )
-    return EXIT_OK
+    report = check_mission(mission)
+    print(report.format())
+    return EXIT_OK if report.flyable else EXIT_FAILED
 
 
 def _run(args, argv) -> int:
@@ -92,8 +105,20 @@ def _run(args, argv) -> int:
     from cubix_mission.mission.executor import Executor, RunOutcome
     from cubix_mission.mission.schema import load_mission
     from cubix_mission.mission.telemetry import Telemetry
+    from cubix_mission.preflight import check_mission
 
     mission = load_mission(args.mission)
+    report = check_mission(mission)
+    if not report.flyable:
+        stream = sys.stderr if not args.force else sys.stdout
+        print(report.format(), file=stream)
+        if not args.force:
+            print(
+                "refusing to run an unflyable mission (use --force to run it anyway)",
+                file=sys.stderr,
+            )
+            return EXIT_FAILED
+        print("--force: running a mission the preflight check found unflyable", flush=True)
     if args.seed is not None:
         if args.seed < 0:
             raise CubixError(f"--seed must be >= 0, got {args.seed}")
