@@ -84,7 +84,6 @@ def main(argv: list[str] | None = None) -> int:
 
 def _check(args) -> int:
     from cubix_mission.mission.schema import load_mission
-
     from cubix_mission.preflight import check_mission
 
     mission = load_mission(args.mission)
