@@ -64,7 +64,7 @@ def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
         r.error(f"mission name must be letters, digits, '_' or '-', got {name!r}", "name")
     description = r.string("description", "")
     backend = r.string("backend", "sim")
-    seed = r.number("seed", 0, lo=0, integer=True)
+    seed = r.number("seed", 0, lo=0, hi=2**63 - 1, integer=True)
     max_duration = r.number("max_duration", 600.0, lo=0.0, lo_open=True, hi=86400.0, unit="s")
 
     robot = _robot(r, base_dir)
