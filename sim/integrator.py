@@ -136,6 +136,7 @@ class Integrator:
         f_b[5] = (cx * gy - cy * gx) - (wx * Iy - wy * Ix) - mass * (cx * ay - cy * ax) - f_air[5]
         F = self._F
         F[:6] = B @ f_b
+        F[:6] += w.external_wrench_in_world
 
         # --- A = M + k D -----------------------------------------------------------
         # With every drum braked the drum rows are not needed (the body alone moves).

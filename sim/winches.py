@@ -92,6 +92,9 @@ class WinchBank:
         self.friction_band = friction_band
         self.friction_scale = np.ones(num_winches)
         self.efficiency_scale = np.ones(num_winches)
+        #: (m,) factor on the driver current limit (motor saturation faults); call
+        #: :meth:`refresh` after changing it
+        self.current_limit_scale = np.ones(num_winches)
         self.modes = np.full(num_winches, _BRAKE, dtype=np.int64)
         self.commanded_currents = np.zeros(num_winches)
         self.payout_tension = 2.0
@@ -113,6 +116,10 @@ class WinchBank:
         self.payout_tension = float(payout_tension)
         self._refresh()
 
+    def refresh(self) -> None:
+        """Re-apply the stored command (after a change of :attr:`current_limit_scale`)."""
+        self._refresh()
+
     def _refresh(self) -> None:
         modes = self.modes
         self.braked = modes == _BRAKE  #: (m,) drums held still
@@ -123,7 +130,7 @@ class WinchBank:
             self.nominal.amps_per_newton * self.payout_tension,
             self.commanded_currents,
         )
-        limit = self.params.current_limit
+        limit = self.params.current_limit * self.current_limit_scale
         self._target = np.minimum(np.maximum(target, -limit), limit)
         if self.all_braked:
             self.currents[:] = 0.0

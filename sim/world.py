@@ -162,6 +162,10 @@ class SimWorld:
         self.surfaces = Surfaces(environment)
         self.contact = ContactModel(self.surfaces, friction_band=friction_band)
         self.model_scale = ModelScale(m)
+        #: extra wrench on the body about its centre, world axes [N, N m] (gusts, faults)
+        self.external_wrench_in_world = np.zeros(6)
+        #: callables ``hook(t)`` run before every step (fault injection)
+        self.pre_step_hooks: list = []
         self._body_props = MassProperties(robot.mass, robot.com_in_body, robot.inertia_about_com)
         self._hooked: Payload | None = None
         self._applied_mass_scale = 1.0
@@ -236,6 +240,8 @@ class SimWorld:
     def step(self) -> None:
         """Advance one ``dt``: physics (``substeps``), events, sensor sampling."""
         self._L0_previous[:] = self.L0
+        for hook in self.pre_step_hooks:
+            hook(self._k * self.dt)
         self._apply_model_scale()
         h = self.dt / self.substeps
         t0 = self._k * self.dt
