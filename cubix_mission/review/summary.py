@@ -1,0 +1,441 @@
+"""The review of one run as a plain, JSON-ready dict (the ``--json`` document).
+
+:func:`summarize` computes every number of the summary from the raw topics of
+:class:`~cubix_mission.review.data.RunData`; the terminal report and the JSON
+output are both printed from its result, so they always agree. The document's
+fields are the contract of ``docs/reviewing-runs.md`` (``review_format_version``).
+
+Tracking error is the controller's view: the pose estimate ``/cubix/state``
+against the reference ``/cubix/reference`` at the same tick; per axis
+``e = q - q_ref`` (roll, pitch and yaw differences wrapped to ``(-pi, pi]``).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cubix_mission.errors import ConfigError
+from cubix_mission.review.data import RunData, Series
+from cubix_mission.review.drones import drone_summary, pillars_of
+from cubix_mission.review.intervals import flag_intervals, flagged_time
+
+__all__ = ["REVIEW_FORMAT_VERSION", "AXES", "ReviewSettings", "summarize", "step_records"]
+
+#: Version of the JSON document; bumped when a field changes meaning or disappears.
+REVIEW_FORMAT_VERSION = 1
+#: Pose axes of the tracking statistics: metres, then radians.
+AXES = ("x", "y", "z", "roll", "pitch", "yaw")
+
+
+@dataclass(frozen=True)
+class ReviewSettings:
+    """Thresholds of the review.
+
+    Attributes:
+        residual_force: residual force norm above which the reference wrench counts
+            as not realised [N] (the executor's safety monitor uses 2 N).
+        residual_torque: residual torque norm above which it counts as not realised [N m].
+        merge_gap: intervals closer than this are reported as one [s].
+        tag_gap: a drone without a tag detection for longer than this counts as
+            "without tag" for the whole gap [s].
+        slack_tension: an attached wire whose true tension falls below this after it
+            was taut counts as slack [N].
+    """
+
+    residual_force: float = 2.0
+    residual_torque: float = 0.25
+    merge_gap: float = 0.1
+    tag_gap: float = 0.5
+    slack_tension: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("residual_force", "residual_torque", "tag_gap", "slack_tension"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigError(f"review setting {name} must be a number > 0, got {value!r}")
+        if not (np.isfinite(self.merge_gap) and self.merge_gap >= 0.0):
+            raise ConfigError(f"review setting merge_gap must be >= 0 s, got {self.merge_gap!r}")
+
+
+def _f(x: Any) -> float | None:
+    """A float for JSON, None for NaN or missing."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if np.isfinite(x) else None
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def _rotation_angle(q_a: np.ndarray, q_b: np.ndarray) -> np.ndarray:
+    """Angle [rad] of the rotation between unit quaternions (rows), 2 acos(|q_a . q_b|)."""
+    dot = np.abs(np.sum(q_a * q_b, axis=1))
+    return 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+
+
+def _match(a: Series, t: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Indices into ``a`` of the samples at times ``t`` (within ``tol``) and the mask of hits."""
+    if len(a) == 0 or len(t) == 0:
+        return np.zeros(len(t), dtype=int), np.zeros(len(t), dtype=bool)
+    idx = np.clip(np.searchsorted(a.t, t - tol), 0, len(a) - 1)
+    return idx, np.abs(a.t[idx] - t) <= tol
+
+
+# -- steps and outcome -----------------------------------------------------------------------
+
+
+def _planned_steps(mission_text: str) -> list[tuple[str, str]] | None:
+    """(name, kind) of the mission's top-level steps, None if unknown or nested."""
+    try:
+        steps = yaml.safe_load(mission_text).get("steps") or []
+        out = []
+        for index, item in enumerate(steps):
+            ((kind, body),) = item.items()
+            if kind == "parallel":
+                return None  # nested steps are flattened; the indices are the executor's
+            out.append((str((body or {}).get("name", f"{kind}_{index}")), str(kind)))
+        return out
+    except Exception:
+        return None
+
+
+def step_records(run: RunData) -> list[dict[str, Any]]:
+    """One record per step attempt from the ``/mission/step`` events (see the docs)."""
+    last = run.reader.last_time or 0.0
+    records: list[dict[str, Any]] = []
+    running: dict[tuple[int, int], dict[str, Any]] = {}
+    for t, m in run.steps:
+        key = (int(m["index"]), int(m.get("attempt", 1)))
+        status = m["status"]
+        if status == "retrying":
+            continue
+        if status == "started" or key not in running:
+            rec = {
+                "index": key[0],
+                "name": m["name"],
+                "kind": m["kind"],
+                "attempt": key[1],
+                "status": "running",
+                "start": t,
+                "end": None,
+                "duration": None,
+                "message": "",
+            }
+            records.append(rec)
+            running[key] = rec
+            if status == "started":
+                continue
+        rec = running.pop(key)
+        rec.update(status=status, end=t, duration=t - rec["start"], message=m.get("message", ""))
+    for rec in running.values():  # still running when the log ends
+        rec.update(end=last, duration=last - rec["start"])
+    planned = _planned_steps(str(run.metadata.get("mission_text", "")))
+    if planned is not None:
+        seen = {r["index"] for r in records}
+        for index, (name, kind) in enumerate(planned):
+            if index not in seen:
+                records.append(
+                    {
+                        "index": index,
+                        "name": name,
+                        "kind": kind,
+                        "attempt": 0,
+                        "status": "not_run",
+                        "start": None,
+                        "end": None,
+                        "duration": None,
+                        "message": "",
+                    }
+                )
+    return records
+
+
+def _outcome(run: RunData, records: list[dict[str, Any]]) -> tuple[str, str]:
+    reader = run.reader
+    unfinished = [r for r in records if r["status"] == "running"]
+    if reader.truncated:
+        where = f" during step {unfinished[-1]['name']}" if unfinished else ""
+        return "truncated", (
+            f"the log ends at t={reader.last_time or 0.0:.3f} s{where}: the run was killed or "
+            "crashed; everything up to then was recovered"
+        )
+    safe_stops = [m for _, m in run.faults if m.get("kind") == "safe_stop"]
+    if safe_stops:
+        last = safe_stops[-1]
+        kind = "stopped" if last.get("severity") == "warning" else "failed"
+        return kind, str(last.get("message", ""))
+    if unfinished or any(r["status"] == "aborted" for r in records):
+        return "stopped", "the run ended before its steps finished"
+    failed = [r["name"] for r in records if r["status"] == "failed"]
+    if failed:
+        return "succeeded", f"required steps succeeded; failures allowed to continue: {failed}"
+    return "succeeded", "all steps succeeded"
+
+
+# -- tracking --------------------------------------------------------------------------------
+
+
+def _tracking(run: RunData, t0: float, t1: float) -> dict[str, Any] | None:
+    """Tracking statistics of the pose-control ticks in ``[t0, t1)``, None if there are none."""
+    ref = run.reference
+    mask = ref.window(t0, t1)
+    idx, hit = _match(run.state, ref.t[mask])
+    if not hit.any():
+        return None
+    sel = np.nonzero(mask)[0][hit]
+    k = idx[hit]
+    e_pos = run.state["position"][k] - ref["position"][sel]
+    e_rot = _wrap(run.state["rpy"][k] - ref["rpy"][sel])
+    err = np.hstack([e_pos, e_rot])
+    rms = np.sqrt(np.nanmean(err**2, axis=0))
+    peak = np.nanmax(np.abs(err), axis=0)
+    pos_norm = np.linalg.norm(e_pos, axis=1)
+    rot = _rotation_angle(run.state["quat_xyzw"][k], ref["quat_xyzw"][sel])
+    worst = int(np.nanargmax(pos_norm))
+    return {
+        "samples": int(len(k)),
+        "rms": {a: _f(v) for a, v in zip(AXES, rms, strict=True)},
+        "max": {a: _f(v) for a, v in zip(AXES, peak, strict=True)},
+        "max_position_error": _f(pos_norm[worst]),
+        "max_position_error_t": _f(ref.t[sel][worst]),
+        "max_rotation_error": _f(np.nanmax(rot)),
+    }
+
+
+def _estimate_error(run: RunData) -> dict[str, Any] | None:
+    """Pose estimate against simulator truth at the same ticks, None without truth."""
+    idx, hit = _match(run.truth, run.state.t)
+    if not hit.any():
+        return None
+    k = idx[hit]
+    e = np.linalg.norm(run.state["position"][hit] - run.truth["position"][k], axis=1)
+    rot = _rotation_angle(run.state["quat_xyzw"][hit], run.truth["quat_xyzw"][k])
+    return {
+        "samples": int(hit.sum()),
+        "position_rms": _f(np.sqrt(np.nanmean(e**2))),
+        "position_max": _f(np.nanmax(e)),
+        "rotation_max": _f(np.nanmax(rot)),
+    }
+
+
+# -- tensions and wrench ---------------------------------------------------------------------
+
+
+def _wire_names(run: RunData) -> list[str]:
+    return list(run.tension["wires"][0]) if len(run.tension) else []
+
+
+def _tensions(run: RunData, settings: ReviewSettings) -> dict[str, Any] | None:
+    ten = run.tension
+    if len(ten) == 0:
+        return None
+    names = _wire_names(run)
+    truth = run.truth
+    per_wire = []
+    for i, name in enumerate(names):
+        winch = run.wire_winch.get(name)
+        row: dict[str, Any] = {
+            "wire": name,
+            "winch": winch,
+            "final_min": _f(np.nanmin(ten["final"][:, i])),
+            "final_max": _f(np.nanmax(ten["final"][:, i])),
+            "reference_min": _f(np.nanmin(ten["reference"][:, i])),
+            "reference_max": _f(np.nanmax(ten["reference"][:, i])),
+            "time_on_f_min": flagged_time(ten.t, ten["saturated_low"][:, i]),
+            "time_on_f_max": flagged_time(ten.t, ten["saturated_high"][:, i]),
+            "true_min": None,
+            "true_max": None,
+            "slack_time": None,
+        }
+        if len(truth) and winch is not None and winch < truth["tensions"].shape[1]:
+            f_true = truth["tensions"][:, winch]
+            attached = truth["attached"][:, winch] > 0.5
+            if attached.any():
+                row["true_min"] = _f(np.nanmin(f_true[attached]))
+                row["true_max"] = _f(np.nanmax(f_true[attached]))
+                f_min = float(np.nanmin(ten["min"][:, i]))
+                was_taut = np.maximum.accumulate(attached & (f_true >= f_min))
+                slack = attached & was_taut & (f_true < settings.slack_tension)
+                row["slack_time"] = flagged_time(truth.t, slack)
+        per_wire.append(row)
+    return {
+        "wires": names,
+        "f_min": _f(np.nanmin(ten["min"])),
+        "f_max": _f(np.nanmax(ten["max"])),
+        "per_wire": per_wire,
+    }
+
+
+def _saturation(run: RunData, settings: ReviewSettings) -> list[dict[str, Any]]:
+    ten = run.tension
+    out = []
+    for i, name in enumerate(_wire_names(run)):
+        for bound, key in (("f_min", "saturated_low"), ("f_max", "saturated_high")):
+            for start, end, n in flag_intervals(ten.t, ten[key][:, i], settings.merge_gap):
+                out.append(
+                    {
+                        "wire": name,
+                        "bound": bound,
+                        "start": start,
+                        "end": end,
+                        "duration": end - start,
+                        "samples": n,
+                    }
+                )
+    out.sort(key=lambda r: (r["start"], r["wire"], r["bound"]))
+    return out
+
+
+def _unrealised(run: RunData, settings: ReviewSettings) -> dict[str, Any] | None:
+    wr = run.wrench
+    if len(wr) == 0:
+        return None
+    force = np.linalg.norm(wr["residual"][:, :3], axis=1)
+    torque = np.linalg.norm(wr["residual"][:, 3:], axis=1)
+    flags = (force > settings.residual_force) | (torque > settings.residual_torque)
+    names = _wire_names(run)
+    intervals = []
+    for start, end, n in flag_intervals(wr.t, flags, settings.merge_gap):
+        inside = wr.window(start, end)
+        high = run.tension.window(start, end)
+        on_max = run.tension["saturated_high"][high].any(axis=0) if high.any() else []
+        intervals.append(
+            {
+                "start": start,
+                "end": end,
+                "duration": end - start,
+                "samples": n,
+                "max_residual_force": _f(np.nanmax(force[inside])),
+                "max_residual_torque": _f(np.nanmax(torque[inside])),
+                "wires_on_f_max": [names[i] for i in np.nonzero(on_max)[0]],
+            }
+        )
+    return {
+        "threshold_force": settings.residual_force,
+        "threshold_torque": settings.residual_torque,
+        "max_residual_force": _f(np.nanmax(force)),
+        "max_residual_torque": _f(np.nanmax(torque)),
+        "intervals": intervals,
+    }
+
+
+# -- timing ----------------------------------------------------------------------------------
+
+
+def _timing(run: RunData) -> dict[str, Any]:
+    ten = run.tension
+    solved = np.array([s != "direct" for s in ten["status"]], dtype=bool) if len(ten) else []
+    solve = ten["solve_time_us"][solved] if len(ten) else np.zeros(0)
+    out: dict[str, Any] = {
+        "control_step_us": None,  # not in the log (docs/reviewing-runs.md)
+        "solve_time_us": None,
+        "wall_time": None,
+        "real_time_factor": None,
+    }
+    if len(solve):
+        out["solve_time_us"] = {
+            "samples": int(len(solve)),
+            "median": _f(np.median(solve)),
+            "p99": _f(np.percentile(solve, 99)),
+            "max": _f(np.max(solve)),
+        }
+    try:  # end of the run ~ the file's last write (approximate: a copy changes it)
+        start = _dt.datetime.fromisoformat(str(run.metadata["start_wall_time"])).timestamp()
+        wall = run.path.stat().st_mtime - start
+    except (KeyError, ValueError, OSError):
+        wall = float("nan")
+    last = run.reader.last_time
+    if np.isfinite(wall) and wall > 0.0 and last:
+        out["wall_time"] = wall
+        out["real_time_factor"] = last / wall
+    return out
+
+
+# -- the document ----------------------------------------------------------------------------
+
+
+def summarize(run: RunData, settings: ReviewSettings | None = None) -> dict[str, Any]:
+    """The review document of one run (fields documented in ``docs/reviewing-runs.md``)."""
+    settings = settings or ReviewSettings()
+    meta = run.metadata
+    reader = run.reader
+    records = step_records(run)
+    outcome, message = _outcome(run, records)
+    pillars = pillars_of(meta.get("environment") or {})
+    for rec in records:
+        if rec["start"] is None:
+            rec["tracking"] = None
+            continue
+        rec["tracking"] = _tracking(run, rec["start"], rec["end"])
+        if rec["kind"] == "deploy_anchor":
+            rec["drones"] = {
+                name: drone_summary(
+                    d, pillars, run.truth, rec["start"], rec["end"], settings.tag_gap
+                )
+                for name, d in run.drones.items()
+                if d.state.window(rec["start"], rec["end"]).any()
+            }
+    try:
+        description = str(yaml.safe_load(str(meta.get("mission_text", ""))).get("description", ""))
+    except Exception:
+        description = ""
+    last = reader.last_time
+    return {
+        "review_format_version": REVIEW_FORMAT_VERSION,
+        "log": {
+            "path": str(run.path),
+            "truncated": reader.truncated,
+            "last_time": last,
+            "recovery_note": reader.recovery_note,
+            "log_format_version": meta.get("log_format_version"),
+            "message_counts": dict(sorted(reader.message_counts().items())),
+        },
+        "mission": {
+            "name": meta.get("mission_name") or "",
+            "description": description,
+            "file": meta.get("mission_file"),
+            "backend": meta.get("backend"),
+            "seed": meta.get("seed"),
+            "software_version": meta.get("software_version"),
+            "start_wall_time": meta.get("start_wall_time"),
+        },
+        "outcome": outcome,
+        "outcome_message": message,
+        "duration": last,
+        "steps": sorted(records, key=lambda r: (r["index"], r["attempt"])),
+        "faults": [
+            {
+                "t": t,
+                "kind": m.get("kind"),
+                "source": m.get("source"),
+                "severity": m.get("severity"),
+                "message": m.get("message"),
+                "data": m.get("data") or {},
+            }
+            for t, m in run.faults
+        ],
+        "tracking": _tracking(run, -np.inf, np.inf),
+        "estimate_error": _estimate_error(run),
+        "tensions": _tensions(run, settings),
+        "saturation": _saturation(run, settings) if len(run.tension) else [],
+        "unrealised_wrench": _unrealised(run, settings),
+        "drones": [
+            drone_summary(d, pillars, run.truth, -np.inf, np.inf, settings.tag_gap)
+            for d in run.drones.values()
+        ],
+        "timing": _timing(run),
+        "settings": {
+            "residual_force": settings.residual_force,
+            "residual_torque": settings.residual_torque,
+            "merge_gap": settings.merge_gap,
+            "tag_gap": settings.tag_gap,
+            "slack_tension": settings.slack_tension,
+        },
+    }
