@@ -5,6 +5,8 @@ Subcommands:
 - ``run MISSION [--log PATH] [--seed N]``: check and execute a mission on its
   backend (the simulator by default), logging to MCAP.
 - ``check MISSION``: load and validate a mission file without running it.
+- ``review LOG [--plots DIR] [--json]``: summarise a run log, draw its figures
+  (:mod:`cubix_mission.review`).
 
 Exit codes: 0 success, 1 mission failed, 2 bad input (mission file, options),
 130 stopped by the operator (SIGINT / SIGTERM) after a safe stop.
@@ -20,6 +22,7 @@ from pathlib import Path
 
 from cubix_mission import __version__
 from cubix_mission.errors import CubixError, LogError, MissionError
+from cubix_mission.review.report import add_review_parser, run_review
 
 log = logging.getLogger("cubix_mission")
 
@@ -43,6 +46,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--backend", help="override the mission's backend (default: sim)")
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     run.add_argument(
+        "--inject",
+        action="append",
+        default=[],
+        metavar="KIND@TIME[:k=v,...]",
+        help="inject a fault (simulation), e.g. wire_break@4.0:wire=w5; see docs/safety.md",
+    )
+    run.add_argument(
         "--force",
         action="store_true",
         help="run even if the preflight check finds the mission unflyable",
@@ -54,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
         "1 not flyable, 2 malformed)",
     )
     check.add_argument("mission", type=Path, help="mission YAML file")
+    add_review_parser(sub)
     return parser
 
 
@@ -72,6 +83,8 @@ def main(argv: list[str] | None = None) -> int:
             return _check(args)
         if args.command == "run":
             return _run(args, argv)
+        if args.command == "review":
+            return run_review(args)
     except MissionError as e:
         print(f"error: mission file is invalid\n{e}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -122,7 +135,13 @@ def _run(args, argv) -> int:
         if args.seed < 0:
             raise CubixError(f"--seed must be >= 0, got {args.seed}")
         mission = replace(mission, seed=args.seed)
+    from cubix_mission.faults import parse_inject
+
+    wire_names = [w.name for w in mission.wires]
+    injected = [parse_inject(text, wire_names, _drone_names(mission)) for text in args.inject]
+    faults = [*mission.faults, *injected]
     backend_name = args.backend or mission.backend
+    extra = {"faults": faults, "winch_of": {w.name: w.winch for w in mission.wires}} if faults else {}
     backend, world = create_backend(
         backend_name,
         mission.robot,
@@ -130,6 +149,7 @@ def _run(args, argv) -> int:
         seed=mission.seed,
         start_position=mission.start.position,
         start_rpy=mission.start.rpy,
+        **extra,
     )
     path = args.log or default_log_path(mission.name, args.log_dir)
     if path.exists():
@@ -181,6 +201,10 @@ def _run(args, argv) -> int:
         RunOutcome.FAILED: EXIT_FAILED,
         RunOutcome.STOPPED: EXIT_STOPPED,
     }[result.outcome]
+
+
+def _drone_names(mission) -> list[str]:
+    return [d.name for d in getattr(mission, "drones", ())]
 
 
 def _print_summary(result, path: Path, quiet: bool) -> None:
