@@ -1,0 +1,554 @@
+"""MAVLink link to a PX4 or ArduPilot multicopter (pymavlink).
+
+:class:`MavlinkLink` is a :class:`drone.link.DroneLink`. It speaks as a
+companion computer (``MAV_TYPE_ONBOARD_CONTROLLER``, system ``system_id``,
+component 191 ``MAV_COMP_ID_ONBOARD_COMPUTER``; pymavlink's default 255/0 is a
+ground station's), sends its heartbeat at 1 Hz and finds the vehicle from the
+first autopilot heartbeat (``autopilot != MAV_AUTOPILOT_INVALID``).
+
+Flying (:meth:`MavlinkLink.takeoff`):
+
+- PX4: start the setpoint stream (zero velocity), after ``offboard_lead_time``
+  switch to ``OFFBOARD`` with ``MAV_CMD_DO_SET_MODE`` (``param1 =
+  MAV_MODE_FLAG_CUSTOM_MODE_ENABLED``, ``param2 = 6``: PX4 main mode), arm,
+  then climb with velocity setpoints to ``takeoff_height``;
+- ArduPilot: ``GUIDED`` (custom mode 4), arm, ``MAV_CMD_NAV_TAKEOFF`` to
+  ``takeoff_height``, then the setpoint stream.
+
+One I/O thread owns the pymavlink connection: it sends the heartbeat, the
+setpoints (``setpoint_rate_hz``) and queued commands, and parses telemetry
+(``HEARTBEAT``, ``LOCAL_POSITION_NED``, ``ATTITUDE``, ``BATTERY_STATUS`` /
+``SYS_STATUS``, ``EXTENDED_SYS_STATE``, ``COMMAND_ACK``, ``STATUSTEXT``).
+Every command waits for its ``COMMAND_ACK`` (``command_timeout`` per try,
+``command_retries`` resends with an increasing ``confirmation``); a result
+other than ``ACCEPTED`` raises :class:`LinkError` naming command and result,
+silence raises :class:`LinkTimeout`. No vehicle heartbeat for
+``heartbeat_timeout`` (3 s) latches a link fault: ``state().ok`` turns False
+and every later command raises :class:`LinkError`.
+
+Signing: with ``signing_key_file`` every packet sent is signed and only
+correctly signed packets are accepted (unsigned ``RADIO_STATUS`` excepted),
+see :mod:`drone.mavlink_signing`. Frames: :mod:`drone.mavlink_protocol`.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from cubix_mission.errors import ConfigError, LinkError, LinkTimeout
+from drone.link import DroneState, Frame
+from drone.mavlink_protocol import (
+    ARDUCOPTER_GUIDED,
+    VELOCITY_YAW_RATE_MASK,
+    Px4MainMode,
+    command_name,
+    frd_from_flu,
+    mavlink2,
+    odom_from_ned,
+    open_connection,
+    result_name,
+    vector_odom_from_ned,
+)
+from drone.mavlink_signing import LINK_UNSIGNED_OK, SigningKey, allow_unsigned, load_signing_key
+
+__all__ = ["Flavour", "MavlinkLink"]
+
+log = logging.getLogger(__name__)
+m = mavlink2
+
+_IN_AIR = (m.MAV_LANDED_STATE_IN_AIR, m.MAV_LANDED_STATE_TAKEOFF, m.MAV_LANDED_STATE_LANDING)
+
+
+class Flavour(enum.Enum):
+    """Autopilot family; ``AUTO`` reads it from the vehicle's heartbeat."""
+
+    AUTO = "auto"
+    PX4 = "px4"
+    ARDUPILOT = "ardupilot"
+
+
+class MavlinkLink:
+    """A :class:`drone.link.DroneLink` over MAVLink 2 (module docstring).
+
+    Args:
+        url: pymavlink connection, e.g. ``udpin:0.0.0.0:14540`` (PX4 SITL's
+            offboard port), ``udpout:192.168.4.1:14550``, ``tcp:127.0.0.1:5760``,
+            ``/dev/ttyACM0``.
+        signing_key_file: MAVLink 2 signing key file (32 raw bytes or 64 hex digits).
+        system_id, component_id: our ids (use the vehicle's system id for a
+            companion computer; 191 is ``MAV_COMP_ID_ONBOARD_COMPUTER``).
+        flavour: ``"auto"``, ``"px4"`` or ``"ardupilot"``.
+        setpoint_rate_hz: setpoint stream rate [Hz], >= 20.
+        setpoint_timeout: a velocity older than this is replaced by zero [s].
+        heartbeat_timeout: vehicle silence that faults the link [s].
+        connect_timeout: wait for the vehicle's heartbeat [s].
+        command_timeout: wait for one COMMAND_ACK [s]; command_retries resends.
+        takeoff_height: climb above the takeoff point [m]; takeoff_speed [m/s].
+        takeoff_timeout, land_timeout: [s].
+        offboard_lead_time: setpoint stream before entering OFFBOARD [s].
+        baud: serial baud rate.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        signing_key_file: str | Path | None = None,
+        system_id: int = 1,
+        component_id: int = m.MAV_COMP_ID_ONBOARD_COMPUTER,
+        flavour: str = "auto",
+        setpoint_rate_hz: float = 30.0,
+        setpoint_timeout: float = 0.5,
+        heartbeat_timeout: float = 3.0,
+        connect_timeout: float = 10.0,
+        command_timeout: float = 1.0,
+        command_retries: int = 2,
+        takeoff_height: float = 1.0,
+        takeoff_speed: float = 0.5,
+        takeoff_timeout: float = 20.0,
+        land_timeout: float = 30.0,
+        offboard_lead_time: float = 0.5,
+        baud: int = 57600,
+    ) -> None:
+        if setpoint_rate_hz < 20.0:
+            raise ConfigError(f"setpoint_rate_hz must be >= 20 Hz, got {setpoint_rate_hz}")
+        if command_retries < 0 or command_timeout <= 0.0 or heartbeat_timeout <= 0.0:
+            raise ConfigError(
+                f"need command_retries >= 0, command_timeout > 0, heartbeat_timeout > 0; got "
+                f"{command_retries}, {command_timeout}, {heartbeat_timeout}"
+            )
+        if takeoff_height <= 0.0 or takeoff_speed <= 0.0:
+            raise ConfigError(
+                f"takeoff height/speed must be > 0, got {takeoff_height}, {takeoff_speed}"
+            )
+        self.url = url
+        self.signing_key_file = None if signing_key_file is None else Path(signing_key_file)
+        self.system_id, self.component_id = int(system_id), int(component_id)
+        self.flavour = Flavour(flavour)
+        self.setpoint_rate_hz = float(setpoint_rate_hz)
+        self.setpoint_timeout = float(setpoint_timeout)
+        self.heartbeat_timeout = float(heartbeat_timeout)
+        self.connect_timeout = float(connect_timeout)
+        self.command_timeout, self.command_retries = float(command_timeout), int(command_retries)
+        self.takeoff_height, self.takeoff_speed = float(takeoff_height), float(takeoff_speed)
+        self.takeoff_timeout, self.land_timeout = float(takeoff_timeout), float(land_timeout)
+        self.offboard_lead_time = float(offboard_lead_time)
+        self.baud = int(baud)
+        self._conn = None
+        self._thread: threading.Thread | None = None
+
+    # -- connection -------------------------------------------------------
+    def connect(self) -> None:
+        """Open the connection and wait for the vehicle's heartbeat."""
+        if self._conn is not None:
+            return
+        key: SigningKey | None = None
+        if self.signing_key_file is not None:
+            key = load_signing_key(self.signing_key_file)
+        conn = open_connection(
+            self.url,
+            source_system=self.system_id,
+            source_component=self.component_id,
+            baud=self.baud,
+        )
+        if key is not None:
+            conn.setup_signing(
+                key.secret,
+                sign_outgoing=True,
+                allow_unsigned_callback=allow_unsigned(LINK_UNSIGNED_OK),
+                link_id=0,
+            )
+        self._reset(conn)
+        self._thread = threading.Thread(target=self._io_loop, name="mavlink-link", daemon=True)
+        self._thread.start()
+        with self._cond:
+            found = self._cond.wait_for(lambda: self._vehicle is not None, self.connect_timeout)
+        if not found:
+            sig = conn.mav.signing
+            self.close()
+            if key is not None and (sig.reject_count or sig.badsig_count):
+                raise LinkError(
+                    f"MAVLink {self.url}: {sig.badsig_count} wrongly signed and "
+                    f"{sig.reject_count} rejected packets, no valid heartbeat in "
+                    f"{self.connect_timeout} s; the vehicle's signing key differs or it does "
+                    f"not sign"
+                )
+            raise LinkTimeout(
+                f"no autopilot heartbeat on {self.url} within {self.connect_timeout} s; "
+                f"check the connection string and that the vehicle streams to this port"
+            )
+        if self.flavour is Flavour.AUTO:
+            ap = self._vehicle_autopilot
+            self.flavour = Flavour.ARDUPILOT if ap == m.MAV_AUTOPILOT_ARDUPILOTMEGA else Flavour.PX4
+        for msg_id, rate_hz in ((32, 30.0), (30, 30.0), (245, 2.0), (147, 1.0)):
+            try:  # ArduPilot streams little by default; refusals are harmless
+                self.command_long(m.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz, retries=0)
+            except (LinkError, LinkTimeout) as e:
+                log.debug("message interval %d not set: %s", msg_id, e)
+
+    def _reset(self, conn) -> None:
+        self._conn = conn
+        self._cond = threading.Condition()
+        self._stop = threading.Event()
+        self._outbox: queue.SimpleQueue[Callable] = queue.SimpleQueue()
+        self._vehicle: tuple[int, int] | None = None
+        self._vehicle_autopilot = m.MAV_AUTOPILOT_INVALID
+        self._acks: dict[int, int] = {}
+        self._fault: str | None = None
+        self._t0 = time.monotonic()
+        self._last_heartbeat = math.nan
+        self._t_position = math.nan
+        self._position_ned = np.zeros(3)
+        self._velocity_ned = np.zeros(3)
+        self._yaw_ned = 0.0
+        self._origin: tuple[np.ndarray, float] | None = None
+        self._battery, self._landed_state = 1.0, m.MAV_LANDED_STATE_UNDEFINED
+        self._armed, self._custom_mode, self._status_text = False, 0, ""
+        self._streaming = False
+        self._setpoint = (np.zeros(3), 0.0, -math.inf)  # v_frd [m/s], yaw rate FRD [rad/s], t
+        self._seq_confirmation = 0
+
+    def close(self) -> None:
+        """Stop streaming, end the I/O thread and close the connection (idempotent)."""
+        if self._conn is None:
+            return
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._conn.close()
+        self._conn = None
+
+    @property
+    def local_address(self) -> tuple[str, int]:
+        """``(host, port)`` our socket is bound to (read ``port`` of a ``udpin:...:0``)."""
+        self._require_conn()
+        return self._conn.port.getsockname()[:2]
+
+    @property
+    def vehicle(self) -> tuple[int, int] | None:
+        """``(system, component)`` of the vehicle, once found."""
+        return None if self._conn is None else self._vehicle
+
+    @property
+    def fault(self) -> str | None:
+        """The latched link fault, or None."""
+        return None if self._conn is None else self._fault
+
+    # -- I/O thread -------------------------------------------------------
+    def _io_loop(self) -> None:
+        conn, period = self._conn, 1.0 / self.setpoint_rate_hz
+        next_hb = next_sp = time.monotonic()
+        while not self._stop.is_set():
+            now = time.monotonic()
+            try:
+                if now >= next_hb:
+                    conn.mav.heartbeat_send(
+                        m.MAV_TYPE_ONBOARD_CONTROLLER,
+                        m.MAV_AUTOPILOT_INVALID,
+                        0,
+                        0,
+                        m.MAV_STATE_ACTIVE,
+                    )
+                    next_hb = now + 1.0
+                if self._streaming and now >= next_sp:
+                    self._send_setpoint(now)
+                    next_sp = max(next_sp + period, now + 0.5 * period)
+                while True:
+                    try:
+                        self._outbox.get_nowait()(conn.mav)
+                    except queue.Empty:
+                        break
+                conn.select(0.01)
+                for _ in range(1000):
+                    msg = conn.recv_msg()
+                    if msg is None:
+                        break
+                    self._handle(msg, time.monotonic())
+            except OSError as e:  # socket closed under us, device unplugged
+                self._latch_fault(f"MAVLink I/O failed on {self.url}: {e}")
+                return
+            self._check_heartbeat(time.monotonic())
+
+    def _latch_fault(self, message: str) -> None:
+        with self._cond:
+            if self._fault is None:
+                self._fault = message
+                log.warning("%s", message)
+            self._streaming = False
+            self._cond.notify_all()
+
+    def _check_heartbeat(self, now: float) -> None:
+        if self._vehicle is not None and self._fault is None:
+            silence = now - self._last_heartbeat
+            if silence > self.heartbeat_timeout:
+                self._latch_fault(
+                    f"vehicle {self._vehicle[0]}/{self._vehicle[1]} heartbeat lost for "
+                    f"{silence:.1f} s (limit {self.heartbeat_timeout} s)"
+                )
+
+    def _send_setpoint(self, now: float) -> None:
+        v_frd, r_frd, t_set = self._setpoint
+        if now - t_set > self.setpoint_timeout:
+            v_frd, r_frd = np.zeros(3), 0.0
+        self._conn.mav.set_position_target_local_ned_send(
+            int(1e3 * (now - self._t0)) & 0xFFFFFFFF,
+            self._vehicle[0],
+            self._vehicle[1],
+            m.MAV_FRAME_BODY_NED,
+            VELOCITY_YAW_RATE_MASK,
+            0.0, 0.0, 0.0,
+            float(v_frd[0]), float(v_frd[1]), float(v_frd[2]),
+            0.0, 0.0, 0.0,
+            0.0, float(r_frd),
+        )  # fmt: skip
+
+    def _handle(self, msg, now: float) -> None:
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            return
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if self._vehicle is None:
+            if (
+                kind == "HEARTBEAT"
+                and msg.autopilot != m.MAV_AUTOPILOT_INVALID
+                and src != (self.system_id, self.component_id)
+            ):
+                with self._cond:
+                    self._vehicle, self._vehicle_autopilot = src, msg.autopilot
+                    self._last_heartbeat = now
+                    self._cond.notify_all()
+            return
+        if src[0] != self._vehicle[0]:
+            return
+        with self._cond:
+            if kind == "HEARTBEAT" and src == self._vehicle:
+                self._last_heartbeat = now
+                self._armed = bool(msg.base_mode & m.MAV_MODE_FLAG_SAFETY_ARMED)
+                self._custom_mode = msg.custom_mode
+            elif kind == "LOCAL_POSITION_NED":
+                self._position_ned = np.array([msg.x, msg.y, msg.z])
+                self._velocity_ned = np.array([msg.vx, msg.vy, msg.vz])
+                self._t_position = now
+            elif kind == "ATTITUDE":
+                self._yaw_ned = float(msg.yaw)
+            elif kind in ("BATTERY_STATUS", "SYS_STATUS") and msg.battery_remaining >= 0:
+                self._battery = min(1.0, msg.battery_remaining / 100.0)
+            elif kind == "EXTENDED_SYS_STATE":
+                self._landed_state = msg.landed_state
+            elif kind == "STATUSTEXT":
+                self._status_text = msg.text
+            elif kind == "COMMAND_ACK" and getattr(msg, "target_system", 0) in (0, self.system_id):
+                self._acks[msg.command] = msg.result
+                self._cond.notify_all()
+
+    # -- commands ---------------------------------------------------------
+    def _require_conn(self) -> None:
+        if self._conn is None:
+            raise LinkError(f"MAVLink link {self.url} is not connected; call connect() first")
+
+    def _require_ok(self) -> None:
+        self._require_conn()
+        if self._fault is not None:
+            raise LinkError(f"MAVLink link {self.url} is faulted: {self._fault}")
+
+    def command_long(
+        self, command: int, *params: float, timeout: float | None = None, retries: int | None = None
+    ) -> None:
+        """Send ``COMMAND_LONG`` and wait for an accepting ``COMMAND_ACK``.
+
+        Args:
+            command: ``MAV_CMD`` id; params: up to 7 parameters (rest 0).
+            timeout: per try [s] (default ``command_timeout``); ``IN_PROGRESS``
+                acks extend the wait up to 5 tries' time.
+            retries: resends after silence (default ``command_retries``).
+
+        Raises:
+            LinkError: refused (result other than ACCEPTED) or the link faulted.
+            LinkTimeout: no ack after all tries.
+        """
+        self._require_ok()
+        if len(params) > 7:
+            raise ConfigError(f"COMMAND_LONG has 7 parameters, got {len(params)}")
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        timeout = self.command_timeout if timeout is None else timeout
+        retries = self.command_retries if retries is None else retries
+        target = self._vehicle
+        name = command_name(command)
+        for attempt in range(retries + 1):
+            with self._cond:
+                self._acks.pop(command, None)
+            self._outbox.put(
+                lambda mav, a=attempt: mav.command_long_send(target[0], target[1], command, a, *p)
+            )
+            deadline = time.monotonic() + timeout
+            hard_deadline = time.monotonic() + 5.0 * timeout
+            with self._cond:
+                while True:
+                    result = self._acks.pop(command, None)
+                    if result == m.MAV_RESULT_IN_PROGRESS:
+                        deadline, result = hard_deadline, None
+                    if result is not None or self._fault is not None:
+                        break
+                    left = deadline - time.monotonic()
+                    if left <= 0.0:
+                        break
+                    self._cond.wait(left)
+            if self._fault is not None:
+                raise LinkError(f"{name}: MAVLink link faulted: {self._fault}")
+            if result is None:
+                continue
+            if result == m.MAV_RESULT_ACCEPTED:
+                return
+            text = f" ({self._status_text})" if self._status_text else ""
+            raise LinkError(
+                f"vehicle {target[0]}/{target[1]} refused {name}: {result_name(result)}{text}"
+            )
+        raise LinkTimeout(
+            f"{name}: no COMMAND_ACK from vehicle {target[0]}/{target[1]} after "
+            f"{retries + 1} tries of {timeout} s"
+        )
+
+    def arm(self) -> None:
+        """Arm the motors (``MAV_CMD_COMPONENT_ARM_DISARM`` 1)."""
+        self.command_long(m.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+        self._armed = True  # until the next heartbeat says otherwise
+
+    def disarm(self) -> None:
+        """Disarm (the vehicle refuses while flying)."""
+        self.command_long(m.MAV_CMD_COMPONENT_ARM_DISARM, 0.0)
+        self._armed = False
+
+    def set_offboard_mode(self) -> None:
+        """PX4 OFFBOARD or ArduPilot GUIDED via ``MAV_CMD_DO_SET_MODE``."""
+        flag = m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.flavour is Flavour.ARDUPILOT:
+            self.command_long(m.MAV_CMD_DO_SET_MODE, flag, ARDUCOPTER_GUIDED)
+        else:
+            self.command_long(m.MAV_CMD_DO_SET_MODE, flag, Px4MainMode.OFFBOARD, 0)
+
+    def _set_setpoint(self, v_frd: np.ndarray, yaw_rate_frd: float) -> None:
+        self._setpoint = (np.asarray(v_frd, dtype=float), float(yaw_rate_frd), time.monotonic())
+
+    def _height(self) -> float:
+        return 0.0 if self._origin is None else float(self._origin[0][2] - self._position_ned[2])
+
+    def _wait(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            self._require_ok()
+            if time.monotonic() > deadline:
+                raise LinkTimeout(f"MAVLink {self.url}: {what} not reached within {timeout} s")
+            time.sleep(0.02)
+
+    def takeoff(self) -> None:
+        """Enter offboard/guided, arm and climb ``takeoff_height`` (module docstring)."""
+        self._require_ok()
+        if math.isnan(self._t_position):
+            raise LinkError(
+                f"no LOCAL_POSITION_NED from vehicle {self._vehicle[0]}: it has no local "
+                f"position estimate, so offboard velocity control is impossible"
+            )
+        with self._cond:
+            self._origin = (self._position_ned.copy(), self._yaw_ned)
+        self._set_setpoint(np.zeros(3), 0.0)
+        try:
+            if self.flavour is Flavour.ARDUPILOT:
+                self.set_offboard_mode()
+                self.arm()
+                self.command_long(
+                    m.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, 0, 0, self.takeoff_height
+                )
+                self._streaming = True
+                self._wait(
+                    lambda: self._height() > 0.9 * self.takeoff_height,
+                    self.takeoff_timeout,
+                    "height",
+                )
+                return
+            self._streaming = True
+            time.sleep(self.offboard_lead_time)
+            self.set_offboard_mode()
+            self.arm()
+            deadline = time.monotonic() + self.takeoff_timeout
+            while (left := self.takeoff_height - self._height()) > 0.03:
+                self._require_ok()
+                if time.monotonic() > deadline:
+                    raise LinkTimeout(
+                        f"takeoff: height {self._height():.2f} m of {self.takeoff_height} m "
+                        f"after {self.takeoff_timeout} s"
+                    )
+                climb = min(self.takeoff_speed, 1.5 * left + 0.05)
+                self._set_setpoint(np.array([0.0, 0.0, -climb]), 0.0)
+                time.sleep(1.0 / self.setpoint_rate_hz)
+            self._set_setpoint(np.zeros(3), 0.0)
+        except (LinkError, LinkTimeout):
+            self._streaming = False
+            raise
+
+    def land(self) -> None:
+        """Land here (``MAV_CMD_NAV_LAND``), wait for touchdown, then disarm."""
+        self._require_ok()
+        self._streaming = False
+        self.command_long(m.MAV_CMD_NAV_LAND, 0, 0, 0, math.nan, math.nan, math.nan, math.nan)
+        self._wait(
+            lambda: self._landed_state == m.MAV_LANDED_STATE_ON_GROUND or not self._armed,
+            self.land_timeout,
+            "touchdown",
+        )
+        if self._armed:
+            self.disarm()
+
+    def send_velocity(self, v_body: np.ndarray, yaw_rate: float) -> None:
+        """Velocity in body FLU [m/s] and yaw rate [rad/s, CCW]; streamed after takeoff."""
+        self._require_ok()
+        v = np.asarray(v_body, dtype=float)
+        if v.shape != (3,) or not (np.all(np.isfinite(v)) and math.isfinite(yaw_rate)):
+            raise ConfigError(
+                f"send_velocity needs a finite (3,) velocity and yaw rate, got {v}, {yaw_rate}"
+            )
+        self._set_setpoint(frd_from_flu(v), -float(yaw_rate))
+
+    # -- state ------------------------------------------------------------
+    def state(self) -> DroneState:
+        """Latest telemetry in ``odom`` (origin and heading at takeoff)."""
+        self._require_conn()
+        with self._cond:
+            origin = self._origin or (self._position_ned, self._yaw_ned)
+            p, yaw = odom_from_ned(self._position_ned, self._yaw_ned, origin[0], origin[1])
+            v = vector_odom_from_ned(self._velocity_ned, origin[1])
+            now = time.monotonic()
+            fresh = now - self._t_position < 1.0
+            if self._landed_state == m.MAV_LANDED_STATE_UNDEFINED:
+                flying = self._armed and self._height() > 0.1
+            else:
+                flying = self._landed_state in _IN_AIR
+            message = (
+                self._fault
+                or ("" if fresh else "no recent LOCAL_POSITION_NED")
+                or self._status_text
+            )
+            return DroneState(
+                t=self._t_position - self._t0 if fresh else now - self._t0,
+                position_in_odom=p,
+                yaw_in_odom=yaw,
+                velocity_in_odom=v,
+                battery=max(0.0, self._battery),
+                flying=flying,
+                armed=self._armed,
+                ok=self._fault is None and fresh,
+                message=message,
+            )
+
+    def frame(self) -> Frame | None:
+        """No camera over MAVLink here (video is a separate RTSP/UDP stream)."""
+        self._require_conn()
+        return None

@@ -1,0 +1,295 @@
+"""What the simulated MAVLink vehicle does with each message it receives.
+
+:class:`CommandHandler` is called by :class:`sim.mavlink_vehicle.SimMavlinkVehicle`'s
+loop (under its lock) for every accepted packet. Commands (``COMMAND_LONG``
+and ``COMMAND_INT``, addressed to this system and component or broadcast)
+always get a ``COMMAND_ACK`` addressed back to the sender:
+
+=====================================  ==================================================
+command                                result
+=====================================  ==================================================
+``COMPONENT_ARM_DISARM`` (400)         arm on the ground if pre-arm checks pass; disarm
+                                       on the ground, or in the air with 21196 (force)
+``DO_SET_MODE`` (176)                  PX4 custom modes OFFBOARD (needs a live setpoint
+                                       stream), AUTO.LOITER / TAKEOFF / LAND; other
+                                       modes DENIED (no RC, no mission here)
+``NAV_TAKEOFF`` (22)                   armed: climb to param7 AMSL or ``MIS_TAKEOFF_ALT``
+``NAV_LAND`` (21)                      AUTO.LAND
+``SET_MESSAGE_INTERVAL`` (511)         streams this vehicle produces
+``REQUEST_MESSAGE`` (512),             send the message (``AUTOPILOT_VERSION``,
+``REQUEST_AUTOPILOT_CAPABILITIES``     ``HOME_POSITION``, any streamed one)
+(520), ``GET_HOME_POSITION`` (410)
+anything else                          ``UNSUPPORTED``
+=====================================  ==================================================
+
+``SET_MODE`` (the older message) is treated as ``DO_SET_MODE``; setpoints
+(``SET_POSITION_TARGET_LOCAL_NED``) in body frames (BODY_NED, BODY_OFFSET_NED,
+BODY_FRD) or local NED frames with velocity and yaw rate or yaw; the parameter
+protocol over :mod:`sim.mavlink_params`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drone.mavlink_protocol import (
+    F_FLU_FRD,
+    Px4AutoMode,
+    Px4MainMode,
+    command_name,
+    frd_from_flu,
+    mavlink2,
+    px4_modes_from_custom,
+)
+
+__all__ = ["CommandHandler", "DEFAULT_INTERVALS", "FORCE_DISARM", "velocity_body_flu_from_setpoint"]
+
+m = mavlink2
+FORCE_DISARM = 21196  #: ARM_DISARM param2 magic forcing a disarm in flight
+
+#: Default stream intervals [s] by message id (HEARTBEAT, SYS_STATUS, ATTITUDE,
+#: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, GPS_RAW_INT, EXTENDED_SYS_STATE,
+#: BATTERY_STATUS, HOME_POSITION).
+DEFAULT_INTERVALS = {
+    0: 1.0,
+    1: 0.5,
+    30: 1 / 30,
+    32: 1 / 30,
+    33: 0.1,
+    24: 0.5,
+    245: 0.5,
+    147: 1.0,
+    242: 2.0,
+}
+
+_VELOCITY_IGNORED = (
+    m.POSITION_TARGET_TYPEMASK_VX_IGNORE
+    | m.POSITION_TARGET_TYPEMASK_VY_IGNORE
+    | m.POSITION_TARGET_TYPEMASK_VZ_IGNORE
+)
+_AUTO_SUBS = (Px4AutoMode.LOITER, Px4AutoMode.TAKEOFF, Px4AutoMode.LAND)
+
+
+class CommandHandler:
+    """Message handling of one simulated vehicle (module docstring)."""
+
+    def __init__(self, vehicle) -> None:
+        self.vehicle = vehicle
+        self.refused = 0  #: commands answered with anything but ACCEPTED
+        self._after = None  # a reply to send right after the ack
+
+    def handle(self, msg) -> None:
+        kind = msg.get_type()
+        method = getattr(self, "_on_" + kind.lower(), None)
+        if method is not None:
+            method(msg)
+
+    def _for_us(self, target_system: int, target_component: int | None = None) -> bool:
+        v = self.vehicle
+        ok_sys = target_system in (0, v.system_id)
+        return ok_sys and (target_component is None or target_component in (0, v.component_id))
+
+    # -- commands ---------------------------------------------------------
+    def _on_command_long(self, msg) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+            self._command(msg, msg.command, p)
+
+    def _on_command_int(self, msg) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            p = (msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z)
+            self._command(msg, msg.command, p)
+
+    def _on_set_mode(self, msg) -> None:
+        if self._for_us(msg.target_system):
+            main, sub = px4_modes_from_custom(msg.custom_mode)
+            self._command(msg, m.MAV_CMD_DO_SET_MODE, (msg.base_mode, main, sub, 0, 0, 0, 0))
+
+    def _command(self, msg, command: int, p: tuple) -> None:
+        handler = {
+            m.MAV_CMD_COMPONENT_ARM_DISARM: self._arm_disarm,
+            m.MAV_CMD_DO_SET_MODE: self._set_mode,
+            m.MAV_CMD_NAV_TAKEOFF: self._takeoff,
+            m.MAV_CMD_NAV_LAND: self._land,
+            m.MAV_CMD_SET_MESSAGE_INTERVAL: self._message_interval,
+            m.MAV_CMD_REQUEST_MESSAGE: lambda p: self._request(int(p[0])),
+            m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._request(148),
+            m.MAV_CMD_GET_HOME_POSITION: lambda p: self._request(242),
+        }.get(command)
+        if handler is None:
+            result, reason = m.MAV_RESULT_UNSUPPORTED, f"{command_name(command)} unsupported"
+        else:
+            result, reason = handler(p)
+        v = self.vehicle
+        if reason:
+            v.statustext(m.MAV_SEVERITY_WARNING if result else m.MAV_SEVERITY_INFO, reason)
+        if result != m.MAV_RESULT_ACCEPTED:
+            self.refused += 1
+        v.mav.command_ack_send(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
+        if handler is not None and result == m.MAV_RESULT_ACCEPTED:
+            after = getattr(self, "_after", None)
+            if after is not None:
+                self._after = None
+                after()
+
+    def arm_refusal(self) -> str:
+        """Why arming would be refused now ("" when it would not)."""
+        v = self.vehicle
+        if v.drone.battery < v.params["BAT_LOW_THR"]:
+            return f"Arming denied: battery {100 * v.drone.battery:.0f}% below threshold"
+        if v.drone.flying:
+            return "Arming denied: vehicle is moving"
+        return ""
+
+    def _arm_disarm(self, p: tuple) -> tuple[int, str]:
+        d = self.vehicle.drone
+        if p[0] == 1.0:
+            if d.armed:
+                return m.MAV_RESULT_ACCEPTED, ""
+            reason = self.arm_refusal()
+            if reason:
+                return m.MAV_RESULT_DENIED, reason
+            d.arm()
+            return m.MAV_RESULT_ACCEPTED, "Armed"
+        if p[0] != 0.0:
+            return m.MAV_RESULT_DENIED, f"ARM_DISARM param1 must be 0 or 1, got {p[0]}"
+        if d.flying and int(p[1]) != FORCE_DISARM:
+            return m.MAV_RESULT_DENIED, "Disarming denied: not landed"
+        d.disarm()
+        return m.MAV_RESULT_ACCEPTED, "Disarmed"
+
+    def _set_mode(self, p: tuple) -> tuple[int, str]:
+        v = self.vehicle
+        if not int(p[0]) & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return m.MAV_RESULT_DENIED, "Mode change needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED"
+        main, sub = int(p[1]), int(p[2])
+        if main == Px4MainMode.OFFBOARD:
+            silence = v.now() - v.t_setpoint
+            if silence > v.params["COM_OF_LOSS_T"]:
+                return m.MAV_RESULT_TEMPORARILY_REJECTED, "Offboard denied: no setpoint stream"
+            v.set_mode(Px4MainMode.OFFBOARD)
+            v.t_offboard_loss = math.nan
+            return m.MAV_RESULT_ACCEPTED, ""
+        if main == Px4MainMode.AUTO and sub in _AUTO_SUBS:
+            if sub == Px4AutoMode.TAKEOFF:
+                return self._takeoff((0, 0, 0, 0, 0, 0, math.nan))
+            if sub == Px4AutoMode.LAND:
+                return self._land(())
+            v.set_mode(Px4MainMode.AUTO, Px4AutoMode.LOITER)
+            return m.MAV_RESULT_ACCEPTED, ""
+        return m.MAV_RESULT_DENIED, f"Mode {main}.{sub} not available (no RC, no mission)"
+
+    def _takeoff(self, p: tuple) -> tuple[int, str]:
+        v = self.vehicle
+        if not v.drone.armed:
+            return m.MAV_RESULT_DENIED, "Takeoff denied: disarmed"
+        alt = p[6]
+        height = v.params["MIS_TAKEOFF_ALT"] if math.isnan(alt) else alt - v.home[2]
+        if not 0.2 <= height <= 80.0:
+            return m.MAV_RESULT_DENIED, f"Takeoff denied: height {height:.1f} m outside 0.2..80 m"
+        v.takeoff_height = height
+        v.set_mode(Px4MainMode.AUTO, Px4AutoMode.TAKEOFF)
+        return m.MAV_RESULT_ACCEPTED, ""
+
+    def _land(self, p: tuple) -> tuple[int, str]:
+        v = self.vehicle
+        if not v.drone.flying:
+            return m.MAV_RESULT_ACCEPTED, "Already landed"
+        v.set_mode(Px4MainMode.AUTO, Px4AutoMode.LAND)
+        return m.MAV_RESULT_ACCEPTED, ""
+
+    def _message_interval(self, p: tuple) -> tuple[int, str]:
+        v, msg_id, interval_us = self.vehicle, int(p[0]), p[1]
+        if msg_id not in v.intervals:
+            return m.MAV_RESULT_DENIED, f"No stream of message {msg_id}"
+        if interval_us == 0.0:
+            v.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]
+        else:
+            v.intervals[msg_id] = -1.0 if interval_us < 0 else max(interval_us * 1e-6, 0.005)
+        return m.MAV_RESULT_ACCEPTED, ""
+
+    def _request(self, msg_id: int) -> tuple[int, str]:
+        if msg_id not in self.vehicle.intervals and msg_id != 148:
+            return m.MAV_RESULT_DENIED, f"Message {msg_id} not available"
+        self._after = lambda: self.vehicle.send_message(msg_id)  # the ack goes first
+        return m.MAV_RESULT_ACCEPTED, ""
+
+    def send_autopilot_version(self) -> None:
+        v = self.vehicle
+        caps = (
+            m.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | m.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | m.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+            | m.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+        )
+        version = (1 << 24) | (14 << 16) | (0 << 8) | 255  # "1.14.0 release" encoding
+        zeros8 = [0] * 8
+        v.mav.autopilot_version_send(
+            caps, version, 0, 0, 0, zeros8, zeros8, zeros8, 0, 0, 0x5C0B1C5000 + v.system_id
+        )
+
+    # -- setpoints --------------------------------------------------------
+    def _on_set_position_target_local_ned(self, msg) -> None:
+        v = self.vehicle
+        if not self._for_us(msg.target_system, msg.target_component):
+            return
+        mask = msg.type_mask
+        if mask & _VELOCITY_IGNORED:
+            return  # position or acceleration targets: not flown by this velocity-mode vehicle
+        yaw_odom = v.drone.odometry()[1]
+        v_flu = velocity_body_flu_from_setpoint(
+            msg.coordinate_frame, np.array([msg.vx, msg.vy, msg.vz]), yaw_odom
+        )
+        if v_flu is None or not np.all(np.isfinite(v_flu)):
+            return
+        yaw_rate = 0.0
+        v.setpoint_yaw = None
+        if not mask & m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE and math.isfinite(msg.yaw_rate):
+            yaw_rate = -msg.yaw_rate
+        elif not mask & m.POSITION_TARGET_TYPEMASK_YAW_IGNORE and math.isfinite(msg.yaw):
+            v.setpoint_yaw = -msg.yaw  # NED heading -> odom yaw
+        v.setpoint = (v_flu, yaw_rate)
+        v.t_setpoint = v.now()
+        v.setpoints_received += 1
+
+    # -- parameters -------------------------------------------------------
+    def _param_value(self, p) -> None:
+        t = self.vehicle.params
+        name = p.name.encode()
+        t_value = t.wire_value(p)
+        self.vehicle.mav.param_value_send(name, t_value, p.param_type, len(t), t.index_of(p.name))
+
+    def _on_param_request_list(self, msg) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            for p in self.vehicle.params.params():
+                self._param_value(p)
+
+    def _on_param_request_read(self, msg) -> None:
+        if self._for_us(msg.target_system, msg.target_component):
+            p = self.vehicle.params.lookup(msg.param_id, msg.param_index)
+            if p is not None:
+                self._param_value(p)
+
+    def _on_param_set(self, msg) -> None:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return
+        p, reason = self.vehicle.params.set(msg.param_id, msg.param_value, msg.param_type)
+        if reason:
+            self.vehicle.statustext(m.MAV_SEVERITY_WARNING, f"Param set refused: {reason}")
+        if p is not None:
+            self._param_value(p)  # the (possibly unchanged) value, as the protocol asks
+
+
+def velocity_body_flu_from_setpoint(
+    frame: int, v: np.ndarray, yaw_odom: float
+) -> np.ndarray | None:
+    """A ``SET_POSITION_TARGET_LOCAL_NED`` velocity as body FLU [m/s]; None for other frames."""
+    if frame in (m.MAV_FRAME_BODY_NED, m.MAV_FRAME_BODY_OFFSET_NED, m.MAV_FRAME_BODY_FRD):
+        return frd_from_flu(v)  # F is its own inverse: FRD -> FLU
+    if frame in (m.MAV_FRAME_LOCAL_NED, m.MAV_FRAME_LOCAL_OFFSET_NED):
+        c, s = math.cos(yaw_odom), math.sin(yaw_odom)
+        v_odom = F_FLU_FRD @ v
+        return np.array([c * v_odom[0] + s * v_odom[1], -s * v_odom[0] + c * v_odom[1], v_odom[2]])
+    return None
