@@ -67,7 +67,7 @@ def _step_lines(ax, doc: dict, labels: bool = False) -> None:
             continue
         ax.axvline(rec["start"], color="0.75", lw=0.6, zorder=0)
         if labels and (rec["duration"] or 0.0) >= 0.02 * span:
-            ax.text(
+            label = ax.text(
                 rec["start"],
                 1.0,
                 f" {rec['name']}",
@@ -78,6 +78,7 @@ def _step_lines(ax, doc: dict, labels: bool = False) -> None:
                 fontsize=6.5,
                 color="0.35",
             )
+            label.set_in_layout(False)  # inside the axes: no room needed
 
 
 def _high_intervals(doc: dict) -> list[dict]:
@@ -190,7 +191,7 @@ def _pose_figure(run: RunData, doc: dict, path: Path) -> None:
     ax.set_xlabel("run time [s]")
     ax.set_title("final tensions f_final (commanded)", fontsize=9)
     fig.suptitle(f"{doc['mission']['name']}: pose q against reference q_ref")
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight", pad_inches=0.08)
 
 
 def _position_figure(run: RunData, doc: dict, path: Path) -> None:
@@ -218,7 +219,7 @@ def _position_figure(run: RunData, doc: dict, path: Path) -> None:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("run time [s]")
     fig.suptitle(f"{doc['mission']['name']}: position over time")
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight", pad_inches=0.08)
 
 
 def _tensions_figure(run: RunData, doc: dict, path: Path, merge_gap: float) -> None:
@@ -269,7 +270,7 @@ def _tensions_figure(run: RunData, doc: dict, path: Path, merge_gap: float) -> N
         "shaded: on f_min blue, on f_max red)",
         fontsize=10,
     )
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight", pad_inches=0.08)
 
 
 def _residual_figure(run: RunData, doc: dict, path: Path) -> None:
@@ -299,7 +300,7 @@ def _residual_figure(run: RunData, doc: dict, path: Path) -> None:
         ax.legend(fontsize=7, loc="upper right")
     axes[-1].set_xlabel("run time [s]")
     fig.suptitle(f"{doc['mission']['name']}: residual wrench w_ref - W f (log scale)")
-    fig.savefig(path, dpi=_DPI)
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight", pad_inches=0.08)
 
 
 def _drones_figure(run: RunData, doc: dict, path: Path) -> None:
@@ -319,21 +320,32 @@ def _drones_figure(run: RunData, doc: dict, path: Path) -> None:
         t_seen = first_seen.get(name)
         before = st.t <= t_seen if t_seen is not None else np.ones(len(st), dtype=bool)
         color = f"C{k % 10}"
-        ax.plot(points[before, 0], points[before, 1], color=color, ls="--", lw=1.0)
         ax.plot(points[~before, 0], points[~before, 1], color=color, lw=1.3, label=f"drone {name}")
+        ax.plot(points[before, 0], points[before, 1], color=color, ls="--", lw=1.0, zorder=3)
         ax.plot(points[0, 0], points[0, 1], "o", color=color, ms=5)
         ax.plot(points[-1, 0], points[-1, 1], "x", color=color, ms=7)
+        if t_seen is not None and (~before).any():
+            seen = points[np.argmax(~before)]
+            ax.plot(seen[0], seen[1], "*", color=color, ms=10, mec="k", mew=0.5, zorder=4)
     body = run.truth if len(run.truth) else run.state
     if len(body):
-        ax.plot(body["position"][:, 0], body["position"][:, 1], color="k", lw=1.4, label="CubiX")
-    ax.plot([], [], color="0.4", ls="--", label="before first tag detection")
+        xy = body["position"][:, :2]
+        ax.plot(xy[:, 0], xy[:, 1], color="k", lw=1.4, label="CubiX")
+        ax.plot(xy[0, 0], xy[0, 1], "o", color="k", ms=5)
+        ax.plot(xy[-1, 0], xy[-1, 1], "x", color="k", ms=7)
+    ax.plot([], [], color="0.4", ls="--", label="before the first tag detection")
+    ax.plot(
+        [], [], "*", color="0.4", mec="k", mew=0.5, ms=10, ls="none", label="first tag detection"
+    )
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m] (world)")
     ax.set_ylabel("y [m] (world)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{doc['mission']['name']}: top view of drones and CubiX (o start, x end)")
-    fig.savefig(path, dpi=_DPI)
+    ax.set_title(
+        f"{doc['mission']['name']}: top view of drones and CubiX (o start, x end)", fontsize=10
+    )
+    fig.savefig(path, dpi=_DPI, bbox_inches="tight", pad_inches=0.08)
 
 
 def write_figures(run: RunData, doc: dict[str, Any], directory: str | Path) -> list[Path]:

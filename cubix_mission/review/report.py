@@ -116,7 +116,7 @@ def _tensions(doc: dict, out: list[str]) -> None:
         )
     merge = doc["settings"]["merge_gap"]
     high = [s for s in doc["saturation"] if s["bound"] == "f_max"]
-    out.append(f"wires on f_max (gaps <= {merge:g} s merged): {'none' if not high else ''}")
+    out.append(f"wires on f_max (gaps <= {merge:g} s merged): {len(high) or 'none'}")
     for s in high:
         out.append(
             f"  {s['wire']:<12} {s['start']:8.3f} - {s['end']:8.3f} s ({s['duration']:.2f} s)"
@@ -140,9 +140,9 @@ def _wrench(doc: dict, out: list[str]) -> None:
         return
     out.append(
         f"reference wrench not realised (residual > {un['threshold_force']:g} N or "
-        f"> {un['threshold_torque']:g} N m): {'none' if not un['intervals'] else ''}"
-        f"  [max residual {_num(un['max_residual_force'], fmt='.3g')} N, "
-        f"{_num(un['max_residual_torque'], fmt='.3g')} N m]"
+        f"> {un['threshold_torque']:g} N m): {len(un['intervals']) or 'none'}; max residual "
+        f"{_num(un['max_residual_force'], fmt='.3g')} N, "
+        f"{_num(un['max_residual_torque'], fmt='.3g')} N m"
     )
     for iv in un["intervals"]:
         wires = ", ".join(iv["wires_on_f_max"]) or "none"
