@@ -21,7 +21,8 @@ acceleration: ``pitch = atan(a_forward / g)``, ``roll = -atan(a_left / g)``
 Ground: the drone starts resting at ``position_in_world`` (ground height
 ``z0``) and cannot go below it. It leaves the ground only while armed and
 commanded up. :meth:`takeoff` arms and climbs at ``takeoff_speed`` to
-``hover_height`` above the ground (velocity commands are ignored until then);
+``hover_height`` above the ground (slowing with the critically damped gain
+``1 / (4 tau)`` near it) (velocity commands are ignored until then);
 :meth:`land` descends at ``land_speed`` and disarms on touchdown;
 :meth:`emergency` stops the motors: the drone falls (``g``) to the ground.
 
@@ -205,11 +206,12 @@ class VelocityDrone:
     def _reference(self) -> tuple[np.ndarray, float]:
         p = self.params
         if self._phase == "takeoff":
-            if self._height() >= p.hover_height - 1e-3:
+            left = p.hover_height - self._height()
+            if left <= 0.01:
                 self._phase = "fly"
                 self._cmd_v, self._cmd_r = np.zeros(3), 0.0
-            else:
-                climb = min(p.takeoff_speed, (p.hover_height - self._height()) / p.tau + 0.05)
+            else:  # critically damped approach: gain 1 / (4 tau) on the first-order lag
+                climb = min(p.takeoff_speed, left / (4.0 * p.tau) + 0.02)
                 return np.array([0.0, 0.0, climb]), 0.0
         if self._phase == "land":
             return np.array([0.0, 0.0, -p.land_speed]), 0.0
