@@ -5,6 +5,8 @@ Subcommands:
 - ``run MISSION [--log PATH] [--seed N]``: check and execute a mission on its
   backend (the simulator by default), logging to MCAP.
 - ``check MISSION``: load and validate a mission file without running it.
+- ``sim-drone --link mavlink|tello ...``: serve one simulated drone on loopback
+  (:mod:`cubix_mission.sim_drone_cli`).
 - ``review LOG [--plots DIR] [--json]``: summarise a run log, draw its figures
   (:mod:`cubix_mission.review`).
 
@@ -23,6 +25,7 @@ from pathlib import Path
 from cubix_mission import __version__
 from cubix_mission.errors import CubixError, LogError, MissionError
 from cubix_mission.review.report import add_review_parser, run_review
+from cubix_mission.sim_drone_cli import add_sim_drone_parser, run_sim_drone
 
 log = logging.getLogger("cubix_mission")
 
@@ -65,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("mission", type=Path, help="mission YAML file")
     add_review_parser(sub)
+    add_sim_drone_parser(sub)
     return parser
 
 
@@ -85,6 +89,8 @@ def main(argv: list[str] | None = None) -> int:
             return _run(args, argv)
         if args.command == "review":
             return run_review(args)
+        if args.command == "sim-drone":
+            return run_sim_drone(args)
     except MissionError as e:
         print(f"error: mission file is invalid\n{e}", file=sys.stderr)
         return EXIT_BAD_INPUT

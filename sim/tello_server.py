@@ -87,7 +87,11 @@ class SimTelloServer:
         if self._sock is not None:
             return self
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        sock.bind((self.host, self._port))
+        try:
+            sock.bind((self.host, self._port))
+        except OSError as e:
+            sock.close()
+            raise LinkError(f"simulated Tello cannot bind {self.host}:{self._port}: {e}") from e
         sock.settimeout(1.0 / self.rate_hz)
         self._sock = sock
         self._lock = threading.Lock()

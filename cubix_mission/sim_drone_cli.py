@@ -1,0 +1,113 @@
+"""``cubix-mission sim-drone``: one simulated drone on loopback, for ground stations.
+
+Examples::
+
+    cubix-mission sim-drone --link mavlink --url udpout:127.0.0.1:14540
+    cubix-mission sim-drone --link mavlink --url udpin:127.0.0.1:14560 --signing-key drone.key
+    cubix-mission sim-drone --link tello --host 127.0.0.1 --port 8889 --state-port 8890
+
+The MAVLink vehicle (:mod:`sim.mavlink_vehicle`) is a PX4-flavoured
+quadrotor, system 1 / component 1; with ``udpout:`` it sends to a ground
+station listening there (MAVSDK ``udpin://0.0.0.0:14540``, QGroundControl on
+14550), with ``udpin:`` it waits for one (port 0: any free port, printed).
+The Tello endpoint (:mod:`sim.tello_server`) listens on ``--host:--port`` and
+sends its state to ``--state-port`` of whoever sent ``command``.
+
+The first line printed says where it serves. Ctrl-C (SIGINT) or SIGTERM stops
+it cleanly (exit code 0); ``--duration`` stops it after that many seconds.
+The simulator is imported here, in the composition root, only when the
+command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from cubix_mission.errors import ConfigError
+
+__all__ = ["add_sim_drone_parser", "run_sim_drone"]
+
+
+def add_sim_drone_parser(subparsers) -> argparse.ArgumentParser:
+    """Add the ``sim-drone`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "sim-drone",
+        help="serve one simulated drone over MAVLink or the Tello SDK (loopback)",
+        description="Run a simulated drone so a ground station or a link can connect to it.",
+    )
+    p.add_argument("--link", choices=("mavlink", "tello"), required=True, help="protocol")
+    p.add_argument(
+        "--url",
+        default="udpout:127.0.0.1:14540",
+        help="MAVLink: udpout:HOST:PORT (send to a GCS) or udpin:HOST:PORT (wait for one)",
+    )
+    p.add_argument("--signing-key", type=Path, help="MAVLink: enforce signing with this key file")
+    p.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default 1)")
+    p.add_argument("--host", default="127.0.0.1", help="Tello: address to listen on")
+    p.add_argument("--port", type=int, default=8889, help="Tello: command port (0: any free)")
+    p.add_argument("--state-port", type=int, default=8890, help="Tello: client's state port")
+    p.add_argument("--seed", type=int, default=0, help="seed of the odometry drift")
+    p.add_argument("--duration", type=float, help="stop after this many seconds")
+    return p
+
+
+def _endpoint(args):
+    from drone.mavlink_signing import load_signing_key
+    from sim.drone_dynamics import VelocityDrone
+
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    drone = VelocityDrone(seed=args.seed)
+    if args.link == "mavlink":
+        from sim.mavlink_vehicle import SimMavlinkVehicle
+
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        vehicle = SimMavlinkVehicle(drone, args.url, signing_key=key, system_id=args.system_id)
+        vehicle.start()
+        url = args.url
+        if url.startswith("udpin:"):
+            url = f"udpin:{url.split(':')[1]}:{vehicle.port}"
+        signing = ", signing enforced" if key is not None else ""
+        where = f"MAVLink vehicle {args.system_id}/1 (PX4) on {url}{signing}"
+        return vehicle, where
+    from sim.tello_server import SimTelloServer
+
+    server = SimTelloServer(drone, args.host, args.port, args.state_port).start()
+    where = f"Tello SDK on {args.host}:{server.port}, state to port {args.state_port}"
+    return server, where
+
+
+def run_sim_drone(args: argparse.Namespace) -> int:
+    """Serve until Ctrl-C, SIGTERM or ``--duration``; 0 on a clean stop.
+
+    Raises:
+        ConfigError: bad options (the CLI maps it to exit code 2).
+    """
+    if args.duration is not None and not args.duration > 0.0:
+        raise ConfigError(f"--duration must be > 0 s, got {args.duration}")
+    stop = threading.Event()
+
+    def on_signal(signum, frame):
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        endpoint, where = _endpoint(args)
+        try:
+            print(f"sim-drone: {where}; Ctrl-C stops", flush=True)
+            deadline = None if args.duration is None else time.monotonic() + args.duration
+            while not stop.wait(0.2):
+                if deadline is not None and time.monotonic() > deadline:
+                    break
+        finally:
+            endpoint.stop()
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+    print("sim-drone: stopped", file=sys.stderr, flush=True)
+    return 0
