@@ -51,7 +51,9 @@ Array = NDArray[np.float64]
 @dataclass(frozen=True)
 class PidGains:
     """PID gains for position [N/m, N/(m s), N s/m] and orientation
-    [N m/rad, N m/(rad s), N m s/rad], with integral bounds [m s], [rad s]."""
+    [N m/rad, N m/(rad s), N m s/rad], with integral bounds [m s], [rad s], and
+    the drum damping about the reference wire speed [N s/m] (see
+    :class:`~cubix_mission.winch.WinchCompensator`)."""
 
     kp: float = 1500.0
     ki: float = 1500.0
@@ -61,6 +63,7 @@ class PidGains:
     kd_rot: float = 4.0
     integral_limit: float = 0.02
     integral_limit_rot: float = 0.05
+    wire_damping: float = 150.0
 
     def validate(self) -> None:
         for name in self.__dataclass_fields__:
@@ -141,7 +144,9 @@ class PoseController:
         self.solver = TensionSolver(
             layout.num_wires, self.f_min, self.f_max, weight, method=tension_solver
         )
-        self.compensator = WinchCompensator(robot.winch, layout.num_wires)
+        self.compensator = WinchCompensator(
+            robot.winch, layout.num_wires, damping=self.gains.wire_damping
+        )
         self.integral = np.zeros(6)
         self.output = ControlOutput()
         self._winch_idx = list(layout.winches)
@@ -201,7 +206,8 @@ class PoseController:
 
         ldd = self.geometry.accelerations(twist, acc)
         speeds = state.wire_speeds[self._winch_idx]
-        f_final = self.compensator.compensate(sol.tensions, speeds, ldd)
+        ldot_ref = self.geometry.length_rates(twist)
+        f_final = self.compensator.compensate(sol.tensions, speeds, ldd, ldot_ref)
         currents = self.compensator.currents_from(f_final)
 
         integrating = (

@@ -63,18 +63,24 @@ class WinchCompensator:
         velocity_epsilon: float = 0.005,
         inertia: bool = True,
         friction: bool = True,
+        damping: float = 0.0,
     ) -> None:
         self.winch = winch
         self.num_wires = num_wires
         self.velocity_epsilon = velocity_epsilon
         self.inertia = inertia
         self.friction = friction
+        self.damping = damping
         self.final = np.zeros(num_wires)
         self.currents = np.zeros(num_wires)
         self.clamped = np.zeros(num_wires, dtype=bool)
 
     def compensate(
-        self, f_ref: Array, wire_speeds: Array, wire_accelerations_ref: Array | None
+        self,
+        f_ref: Array,
+        wire_speeds: Array,
+        wire_accelerations_ref: Array | None,
+        wire_speeds_ref: Array | None = None,
     ) -> Array:
         """``f_final`` [N] (stored in :attr:`final`) from the reference tensions [N],
         measured wire speeds [m/s] and reference wire accelerations [m/s^2]."""
@@ -85,6 +91,11 @@ class WinchCompensator:
         if self.friction:
             self.final -= w.friction_coulomb * np.tanh(wire_speeds / self.velocity_epsilon)
             self.final -= w.friction_viscous * wire_speeds
+        if self.damping and wire_speeds_ref is not None:
+            # Drum damping about the reference wire speed: a slack wire whose drum races
+            # to catch up is not snapped taut; the drum-on-wire mode (m_eq on EA/L,
+            # ~10-20 Hz) gets the damping the open-loop current drive lacks.
+            self.final += self.damping * (wire_speeds - wire_speeds_ref)
         return self.final
 
     def currents_from(self, f_final: Array) -> Array:

@@ -68,3 +68,20 @@ def test_commanded_tensions_within_bounds(mission_log):
         assert np.all(f >= np.asarray(m["min"]) - 1e-6) and np.all(f <= np.asarray(m["max"]) + 1e-6)
     for _, m in reader.read_topic("/sim/truth"):
         assert max(m["tensions"]) < 1000.0 and not any(m["broken"])
+
+
+def test_wires_stay_taut_without_tension_oscillation(mission_log):
+    """Once tensioned up no wire goes slack (no slack/snap limit cycle of the drum on its
+    wire) and no true tension exceeds the winch rating."""
+    _, reader = mission_log("frame_8wire")
+    t_up = next(
+        t
+        for t, m in reader.read_topic("/mission/step")
+        if m["name"] == "take_up_slack" and m["status"] == "succeeded"
+    )
+    tensions = np.array(
+        [m["tensions"] for t, m in reader.read_topic("/sim/truth") if t > t_up + 0.1]
+    )
+    print(f"true tensions after tension-up: min {tensions.min():.2f} N, max {tensions.max():.1f} N")
+    assert tensions.min() > 1.0
+    assert tensions.max() < 180.0
