@@ -147,7 +147,8 @@ def _run(args, argv) -> int:
     injected = [parse_inject(text, wire_names, _drone_names(mission)) for text in args.inject]
     faults = [*mission.faults, *injected]
     backend_name = args.backend or mission.backend
-    extra = {"faults": faults, "winch_of": {w.name: w.winch for w in mission.wires}} if faults else {}
+    winch_of = {w.name: w.winch for w in mission.wires}
+    extra = {"faults": faults, "winch_of": winch_of} if faults else {}
     backend, world = create_backend(
         backend_name,
         mission.robot,

@@ -33,12 +33,15 @@ def create_backend(
         dt: physics step [s].
         start_position: body centre at t = 0 [m]; default resting on the ground.
         start_rpy: orientation at t = 0 [rad].
-        **kw: further :class:`sim.world.SimWorld` options (``true_winch``,
-            ``substeps``, ``odometry``, ...).
+        **kw: ``faults`` (:class:`cubix_mission.faults.FaultSpec` list) with
+            ``winch_of`` (wire name -> winch), and further :class:`sim.world.SimWorld`
+            options (``true_winch``, ``substeps``, ``odometry``, ...).
 
     Returns:
         ``(backend, world)``: the world is also the run's clock.
     """
+    faults = kw.pop("faults", ())
+    winch_of = kw.pop("winch_of", {})
     world = SimWorld(
         robot,
         environment,
@@ -48,4 +51,8 @@ def create_backend(
         start_rpy=start_rpy,
         **kw,
     )
+    if faults:
+        from sim.faults import FaultInjector
+
+        FaultInjector(world, list(faults), winch_of)
     return SimRobot(world), world

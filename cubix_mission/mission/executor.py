@@ -24,6 +24,7 @@ from cubix_mission.mission.context import ControlMode, Fault, RunContext, Site
 from cubix_mission.mission.model import Mission, OnFailure, StepSpec
 from cubix_mission.mission.steps import Step, StepFailure, StepStatus, build_step
 from cubix_mission.mission.telemetry import Telemetry
+from cubix_mission.spatial import log_so3
 from cubix_mission.tension import TensionStatus
 
 __all__ = ["RunOutcome", "RunResult", "Executor"]
@@ -60,12 +61,21 @@ class SafetyLimits:
         length_tolerance: allowed mismatch of a taut wire's encoder length and its
             geometric length from odometry [m] ...
         length_tolerance_rel: ... plus this fraction of the length.
+        tracking_error, tracking_angle, tracking_time: pose error [m], [rad] that,
+            held for ``tracking_time`` [s] under pose control, is a fault.
+        current_shortfall, current_time: a winch whose measured current stays more
+            than max(shortfall [A], 30 %) below its command for ``current_time`` [s].
     """
 
     residual_force: float = 2.0
     residual_time: float = 0.5
     length_tolerance: float = 0.05
     length_tolerance_rel: float = 0.02
+    tracking_error: float = 0.03
+    tracking_angle: float = 0.0873
+    tracking_time: float = 1.0
+    current_shortfall: float = 0.3
+    current_time: float = 0.25
 
 
 class Executor:
@@ -96,6 +106,9 @@ class Executor:
         self.dt = 1.0 / mission.control.rate_hz
         self._residual_since: float | None = None
         self._ticks_since_wire_check = 0
+        self._since: dict[str, float] = {}
+        self._last_sent = None
+        self._short_flags = np.zeros(mission.robot.num_winches, dtype=bool)
         self._wire_check_every = max(1, int(round(mission.control.rate_hz / 100.0)))
         self._timing: list[float] = []
 
@@ -266,11 +279,78 @@ class Executor:
                     )
             else:
                 self._residual_since = None
+        fault = self._check_tracking(now) or self._check_currents(cmd, now)
+        if fault is not None:
+            return fault
         if ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
             self._ticks_since_wire_check += 1
             if self._ticks_since_wire_check >= self._wire_check_every:
                 self._ticks_since_wire_check = 0
                 return self._check_wire_lengths(state)
+        return None
+
+    def _persisting(self, key: str, condition: bool, now: float, limit: float) -> bool:
+        """True once ``condition`` has held for ``limit`` seconds (then re-armed)."""
+        if not condition:
+            self._since.pop(key, None)
+            return False
+        since = self._since.setdefault(key, now)
+        if now - since >= limit:
+            self._since.pop(key, None)
+            return True
+        return False
+
+    def _check_tracking(self, now: float) -> Fault | None:
+        """Pose error beyond the limits for too long while the wrench *is* realised:
+        the model (mass, friction, efficiency) or the hardware does not do what the
+        controller expects."""
+        ctx, lim = self.ctx, self.limits
+        if ctx.mode is not ControlMode.POSE or ctx.reference is None:
+            self._since.pop("tracking", None)
+            return None
+        s = ctx.state
+        err = float(np.linalg.norm(ctx.reference.position - s.position_in_world))
+        ang = float(np.linalg.norm(log_so3(ctx.reference.rotation @ s.rotation.T)))
+        bad = err > lim.tracking_error or ang > lim.tracking_angle
+        if self._persisting("tracking", bad, now, lim.tracking_time):
+            return ctx.fault(
+                "tracking_lost",
+                "controller",
+                f"pose error {err * 1000:.0f} mm / {np.degrees(ang):.1f} deg for "
+                f"{lim.tracking_time} s (limits {lim.tracking_error * 1000:.0f} mm, "
+                f"{np.degrees(lim.tracking_angle):.0f} deg): model mismatch or a mechanical fault",
+                position_error=err,
+                angle_error=ang,
+            )
+        return None
+
+    def _check_currents(self, cmd, now: float) -> Fault | None:
+        """A motor that cannot follow its commanded current (driver saturation,
+        supply sag): measured current short of the command for too long."""
+        ctx, lim = self.ctx, self.limits
+        last = self._last_sent
+        self._last_sent = cmd
+        if last is None or ctx.mode is ControlMode.BRAKE:
+            return None
+        measured = np.abs(ctx.state.winch_currents)
+        commanded = np.abs(last.currents)
+        current_mode = last.modes == int(WinchMode.CURRENT)
+        short = current_mode & (
+            measured < commanded - np.maximum(lim.current_shortfall, 0.3 * commanded)
+        )
+        for w in np.flatnonzero(short | self._short_flags):
+            key = f"current{w}"
+            if self._persisting(key, bool(short[w]), now, lim.current_time):
+                return ctx.fault(
+                    "motor_saturation",
+                    f"winch {w}",
+                    f"winch {w} delivers {measured[w]:.2f} A of {commanded[w]:.2f} A commanded "
+                    f"for {lim.current_time} s: driver or motor saturated",
+                    winch=int(w),
+                    measured=float(measured[w]),
+                    commanded=float(commanded[w]),
+                )
+        self._short_flags = short
         return None
 
     def _check_wire_lengths(self, state) -> Fault | None:

@@ -128,6 +128,7 @@ class Mission:
     control: ControlSpec = field(default_factory=ControlSpec)
     log: LogSpec = field(default_factory=LogSpec)
     max_duration: float = 600.0
+    faults: tuple = ()  #: :class:`cubix_mission.faults.FaultSpec` to inject (simulation)
 
     def wire(self, name: str) -> WireSpec:
         for w in self.wires:

@@ -75,6 +75,7 @@ def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
     environment = _environment(r, robot, start)
     wires, declared = _wires(r, robot, environment)
     steps = _steps(r, declared, environment, robot, control)
+    faults = _faults(r, declared)
     r.finish()
     problems.raise_if_any(MissionError)
     return Mission(
@@ -92,6 +93,7 @@ def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
         control=control,
         log=log,
         max_duration=max_duration,
+        faults=faults,
     )
 
 
@@ -314,6 +316,34 @@ def _wires(r: Reader, robot: Robot | None, env: Environment):
             position = anchors[anchor]
         out.append(WireSpec(name, winch, anchor, np.asarray(position, dtype=float)))
     return tuple(out), sorted(names, key=lambda n: n)
+
+
+def _faults(r: Reader, wire_names) -> tuple:
+    from cubix_mission.faults import FaultSpec, check_fault
+
+    drones = r.data.get("drones")
+    drone_names = (
+        [d.get("name") for d in drones if isinstance(d, dict)] if isinstance(drones, list) else []
+    )
+    out = []
+    for path, data in r.items("faults", required=False):
+        f = r.sub(path, data)
+        if not isinstance(data, dict):
+            continue
+        kind = f.string("kind")
+        time = f.number("time", lo=0.0, unit="s")
+        params = {k: f.raw(k) for k in data if k not in ("kind", "time")}
+        if kind is None or time is None:
+            continue
+        try:
+            out.append(
+                FaultSpec(
+                    kind, time, check_fault(kind, time, params, list(wire_names), drone_names)
+                )
+            )
+        except ValueError as e:
+            f.error(str(e))
+    return tuple(out)
 
 
 _COMMON = ("name", "timeout", "on_failure", "retries")
