@@ -213,6 +213,7 @@ class MavlinkLink:
         self._origin: tuple[np.ndarray, float] | None = None
         self._battery, self._landed_state = 1.0, m.MAV_LANDED_STATE_UNDEFINED
         self._armed, self._custom_mode, self._status_text = False, 0, ""
+        self._t_status_text = -math.inf
         self._streaming = False
         self._setpoint = (np.zeros(3), 0.0, -math.inf)  # v_frd [m/s], yaw rate FRD [rad/s], t
         self._seq_confirmation = 0
@@ -345,7 +346,7 @@ class MavlinkLink:
             elif kind == "EXTENDED_SYS_STATE":
                 self._landed_state = msg.landed_state
             elif kind == "STATUSTEXT":
-                self._status_text = msg.text
+                self._status_text, self._t_status_text = msg.text, now
             elif kind == "COMMAND_ACK" and getattr(msg, "target_system", 0) in (0, self.system_id):
                 self._acks[msg.command] = msg.result
                 self._cond.notify_all()
@@ -383,6 +384,7 @@ class MavlinkLink:
         retries = self.command_retries if retries is None else retries
         target = self._vehicle
         name = command_name(command)
+        t_sent = time.monotonic()
         for attempt in range(retries + 1):
             with self._cond:
                 self._acks.pop(command, None)
@@ -408,7 +410,8 @@ class MavlinkLink:
                 continue
             if result == m.MAV_RESULT_ACCEPTED:
                 return
-            text = f" ({self._status_text})" if self._status_text else ""
+            fresh_text = self._status_text and self._t_status_text >= t_sent
+            text = f" ({self._status_text})" if fresh_text else ""
             raise LinkError(
                 f"vehicle {target[0]}/{target[1]} refused {name}: {result_name(result)}{text}"
             )
