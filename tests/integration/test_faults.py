@@ -1,0 +1,59 @@
+"""One run per fault kind: the failsafe reacts in time, tensions stay in bounds,
+the robot ends in its safe state, exit code 1, and the log is complete."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cubix_mission.cli import main
+from cubix_mission.log import LogReader
+
+pytestmark = pytest.mark.slow
+ROOT = Path(__file__).resolve().parents[2]
+T_FAULT = 5.0
+
+# kind, --inject text, expected fault kind, reaction time bound [s] (docs/safety.md)
+CASES = [
+    ("wire_break", "wire_break@5.0:wire=w5", "anchor_lost", 0.5),
+    ("anchor_slip", "anchor_slip@5.0:wire=w5", "anchor_lost", 1.0),
+    ("odometry_dropout", "odometry_dropout@5.0:duration=1", "odometry_lost", 0.2),
+    ("motor_saturation", "motor_saturation@5.0:wire=w5,factor=0.05", "motor_saturation", 0.5),
+    ("gust", "gust@5.0:force=400/0/0", "wrench_unreachable", 1.0),
+    ("model_mismatch", "model_mismatch@5.0:mass=3.0", "tracking_lost", 2.0),
+]
+
+
+@pytest.fixture(scope="module")
+def hover_mission(tmp_path_factory):
+    text = (ROOT / "missions" / "frame_8wire.yaml").read_text()
+    text = text.split("  - move:\n      name: over_the_box")[0].replace(
+        "name: frame_8wire", "name: frame_hover")
+    path = tmp_path_factory.mktemp("faults") / "frame_hover.yaml"
+    path.write_text(text + "  - hold: {name: hover, duration: 6.0}\n")
+    return path
+
+
+@pytest.mark.parametrize("kind,inject,expected,bound", CASES, ids=[c[0] for c in CASES])
+def test_fault_is_survived_safely(hover_mission, tmp_path, kind, inject, expected, bound):
+    log = tmp_path / f"{kind}.mcap"
+    code = main(["run", str(hover_mission), "--log", str(log), "--inject", inject, "--quiet"])
+    assert code == 1
+    reader = LogReader(log)
+    assert not reader.truncated
+    faults = [(t, m) for t, m in reader.read_topic("/mission/fault")]
+    first = next((t, m) for t, m in faults if m["kind"] != "safe_stop")
+    print(f"{kind}: detected as {first[1]['kind']} after {first[0] - T_FAULT:.3f} s: "
+          f"{first[1]['message']}")
+    assert first[1]["kind"] == expected
+    assert 0.0 <= first[0] - T_FAULT <= bound
+    assert any(m["kind"] == "safe_stop" for _, m in faults)
+    for _, m in reader.read_topic("/cubix/tension"):
+        assert max(m["reference"]) <= max(m["max"]) + 1e-6
+    _, last = reader.read_topic("/cubix/current")[-1]
+    assert set(last["modes"]) == {"brake"}
+    steps = [m for _, m in reader.read_topic("/mission/step")]
+    assert steps[-1]["status"] == "failed" and steps[-1]["name"] == "hover"
+    _, truth = reader.read_topic("/sim/truth")[-1]
+    assert np.linalg.norm(truth["linear_velocity"]) < 0.5
+    assert truth["position"][2] > 0.0  # still in the frame, nothing fell through the floor
