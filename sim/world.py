@@ -166,6 +166,7 @@ class SimWorld:
         self.external_wrench_in_world = np.zeros(6)
         #: callables ``hook(t)`` run before every step (fault injection)
         self.pre_step_hooks: list = []
+        self._fleet = None  # sim.fleet.DroneFleet, created by the first add_drone
         self._body_props = MassProperties(robot.mass, robot.com_in_body, robot.inertia_about_com)
         self._hooked: Payload | None = None
         self._applied_mass_scale = 1.0
@@ -249,6 +250,8 @@ class SimWorld:
             self._substep(h, t0 + (j + 1) * h)
         self._k += 1
         self._now = self._k * self.dt
+        if self._fleet is not None and self._fleet.due(self._k):
+            self._fleet.step()
         if self._k % self._odometry_every == 0:
             x = self._x_now
             self.odometry.sample(self._now, self.rotation, self.position, x[:3], x[3:6])
@@ -498,3 +501,46 @@ class SimWorld:
             "contact_forces": self._integrator.contact_normal_forces.tolist(),
             "payloads": payloads,
         }
+
+    # ------------------------------------------------------------ drones
+    @property
+    def fleet(self):
+        """The world's :class:`sim.fleet.DroneFleet` (drones, links, wire wraps)."""
+        if self._fleet is None:
+            from sim.fleet import DroneFleet
+
+            self._fleet = DroneFleet(self)
+        return self._fleet
+
+    @property
+    def drones(self) -> dict:
+        """Drone name -> :class:`sim.drones.SimDrone`."""
+        return self.fleet.drones
+
+    def add_drone(
+        self, name: str, position_in_world: ArrayLike, yaw_in_world: float = 0.0, config: Any = None
+    ):
+        """Put a drone on the ground at ``position_in_world`` (z: where it rests) [m, rad].
+
+        The world steps it every ``config.step`` (5 ms) after the body's physics;
+        its gusts, odometry drift and image noise come from child streams of the
+        run seed (:mod:`sim.fleet`). Returns the :class:`sim.drones.SimDrone`.
+        """
+        return self.fleet.add(name, position_in_world, yaw_in_world, config)
+
+    def create_drone_link(self, name: str, **options: Any):
+        """The in-process :class:`drone.link.DroneLink` of drone ``name``
+        (:meth:`sim.fleet.DroneFleet.create_link` options)."""
+        return self.fleet.create_link(name, **options)
+
+    def inject_drone_fault(self, fault: Any, t: float) -> None:
+        """Start a drone fault (``drone_link_loss``, ``tag_occlusion``), see :mod:`sim.fleet`."""
+        self.fleet.inject_fault(fault, t)
+
+    def clear_drone_fault(self, fault: Any) -> None:
+        """End a drone fault."""
+        self.fleet.clear_fault(fault)
+
+    def drone_truth(self) -> dict[str, Any]:
+        """Drone and wire-wrap ground truth (the ``/sim/drones`` topic)."""
+        return self.fleet.truth()
