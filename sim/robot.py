@@ -37,6 +37,8 @@ class SimRobot:
     def __init__(self, world: SimWorld) -> None:
         self.world = world
         self.num_winches = world.num_winches
+        self._last_sample = None
+        self._last_body = None
 
     def read(self) -> RobotState:
         """Latest sensor state: odometry (never truth), encoders, measured currents."""
@@ -45,17 +47,21 @@ class SimRobot:
         sample = w.odometry.latest(now)
         if sample is None:  # not reachable: the start-up sample is available at t = 0
             raise SimError("no odometry sample yet")
-        T, v, omega = body_from_camera(
-            sample, w.robot.transform_camera_to_body, w.transform_odom_to_world
-        )
+        if sample is not self._last_sample:
+            # The camera delivers at 200 Hz; convert each sample once, not every tick.
+            self._last_sample = sample
+            self._last_body = body_from_camera(
+                sample, w.robot.transform_camera_to_body, w.transform_odom_to_world
+            )
+        T, v, omega = self._last_body
         age = now - sample.t
         lengths, speeds = w.encoder_readings()
         return RobotState(
             t=now,
             position_in_world=T[:3, 3].copy(),
             quat_xyzw=quat_xyzw_from_matrix(T[:3, :3]),
-            linear_velocity_in_world=v,
-            angular_velocity_in_world=omega,
+            linear_velocity_in_world=v.copy(),
+            angular_velocity_in_world=omega.copy(),
             wire_lengths=lengths,
             wire_speeds=speeds,
             winch_currents=w.current_sensor.measure(w.winches.currents),
