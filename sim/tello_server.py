@@ -6,7 +6,7 @@ string (:mod:`drone.tello` documents its fields, units and frames) at
 ``state_rate_hz`` to the commanding host's ``state_port``. One thread runs
 the wall-clock loop: answer commands, apply rc / moves, step the drone
 (``step_physics``), finish pending commands, send state, watch the 15 s
-no-command auto-land.
+no-command auto-land (counted from the end of the last command; rc counts).
 
 Replies (SDK semantics):
 
@@ -253,7 +253,9 @@ class SimTelloServer:
     # -- flight -----------------------------------------------------------
     def _fly(self, now: float) -> None:
         d = self.drone
-        if d.flying and now - self.t_command > self.auto_land_timeout and not self.auto_landed:
+        if self.pending is not None:
+            self.t_command = now  # the SDK's timer runs from the end of the current command
+        elif d.flying and now - self.t_command > self.auto_land_timeout and not self.auto_landed:
             log.info("simulated Tello: no command for %.0f s, auto-landing", self.auto_land_timeout)
             self.auto_landed = True
             self.pending = None

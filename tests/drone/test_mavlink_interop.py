@@ -60,6 +60,7 @@ def _recv(conn, kind: str, timeout: float = 2.0, **fields):
     raise AssertionError(f"no {kind} {fields} within {timeout} s")
 
 
+@pytest.mark.slow
 def test_plain_pymavlink_ground_station_flies_cli_vehicle(sim_drone_cli):
     gcs = open_connection(
         f"udpout:127.0.0.1:{sim_drone_cli}", source_system=255, source_component=190
@@ -142,6 +143,7 @@ def test_parameter_protocol():
         vehicle.stop()
 
 
+@pytest.mark.slow
 def test_mavsdk_connects_arms_and_flies_offboard(sim_drone_cli):
     mavsdk = pytest.importorskip("mavsdk", minversion="4.0")
     from mavsdk.plugins.action import Action

@@ -114,6 +114,7 @@ def test_link_is_a_drone_link_and_needs_connect():
 # -- flights -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_fly_takeoff_move_turn_land(vehicle):
     link = _link(vehicle)
     link.connect()
