@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import sys
 from pathlib import Path
@@ -82,6 +83,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_OK
+    try:
+        return _dispatch(parser, args, argv)
+    except BrokenPipeError:
+        # The reader of our output went away (`| head`): finish quietly; the run
+        # itself already completed and closed its log.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_OK
+
+
+def _dispatch(parser, args, argv) -> int:
     try:
         if args.command == "check":
             return _check(args)

@@ -234,8 +234,10 @@ class DirectTensionController:
 
     ``step(state, tensions)`` takes the target tension per wire of ``layout``
     [N] (clipped to ``[f_min, f_max]``), adds the friction compensation from the
-    measured wire speeds (no reference acceleration exists, so no inertia term)
-    and converts to currents by eq. 3.
+    measured wire speeds (no reference acceleration exists, so no inertia term),
+    optionally a wire-speed damping ``damping * l_dot`` [N s/m] that damps the
+    swing of an underactuated hanging body (0 = the paper's pure tension
+    command), and converts to currents by eq. 3.
     """
 
     def __init__(
@@ -245,14 +247,16 @@ class DirectTensionController:
         *,
         f_min: float | None = None,
         f_max: float | None = None,
+        damping: float = 0.0,
     ) -> None:
         self.robot = robot
         self.layout = layout
         self.f_min = robot.f_min if f_min is None else f_min
         self.f_max = robot.f_max if f_max is None else f_max
-        self.compensator = WinchCompensator(robot.winch, layout.num_wires)
+        self.compensator = WinchCompensator(robot.winch, layout.num_wires, damping=damping)
         self.output = ControlOutput()
         self._winch_idx = list(layout.winches)
+        self._zero_speeds = np.zeros(layout.num_wires)
 
     def step(self, state: RobotState, reference: Any) -> WinchCommand:
         f = np.asarray(reference, dtype=float)
@@ -262,7 +266,7 @@ class DirectTensionController:
             )
         f = np.clip(f, self.f_min, self.f_max)
         speeds = state.wire_speeds[self._winch_idx]
-        f_final = self.compensator.compensate(f, speeds, None)
+        f_final = self.compensator.compensate(f, speeds, None, self._zero_speeds)
         currents = self.compensator.currents_from(f_final)
         out = self.output
         out.tension_reference = f

@@ -4,14 +4,17 @@
 #
 # The tension sets below are static equilibria computed for this geometry (trees
 # 3 m apart, wires tied 1.5 m up on the side of each trunk facing +-x): with the
-# left pair at 20.1 N and the right pair at 15.4 N the cube hangs at y = -0.52 m,
-# z = 0.45 m, rolled 10 degrees toward the tree that pulls harder; swapping the
-# two moves it to y = +0.52 m. Ramping between them walks it across.
+# left pair at 20.16 N and the right pair at 14.52 N the cube hangs at y = -0.6 m,
+# z = 0.45 m, rolled 12 degrees toward the tree that pulls harder; swapping the
+# two moves it to y = +0.6 m. Ramping between them walks it across. A small
+# wire-speed damping (control.tension_damping) keeps the pendulum from swinging.
 name: outdoor_trees
 description: "4 wires on two trees; move from the left tree to the right by tension commands"
 robot: cubix
 backend: sim
 seed: 0
+control:
+  tension_damping: 15.0   # N s/m; 0 = the paper's pure tension commands
 
 environment:
   ground: {height: 0.0, friction: 0.6}
@@ -47,17 +50,17 @@ steps:
   - tension_up: {name: take_up_slack, wires: all, tension: 8.0, timeout: 30}
   - tension:
       name: lift_off
-      targets: {left_w: 20.14, left_e: 20.14, right_e: 15.37, right_w: 15.37}
+      targets: {left_w: 20.16, left_e: 20.16, right_e: 14.52, right_w: 14.52}
       ramp: 4.0
       hold: 4.0
   - tension:
       name: traverse_to_right_tree
-      targets: {left_w: 15.37, left_e: 15.37, right_e: 20.14, right_w: 20.14}
+      targets: {left_w: 14.52, left_e: 14.52, right_e: 20.16, right_w: 20.16}
       ramp: 12.0
       hold: 5.0
   - tension:
       name: set_down
-      targets: {left_w: 11.0, left_e: 11.0, right_e: 16.5, right_w: 16.5}
+      targets: {left_w: 11.3, left_e: 11.3, right_e: 17.0, right_w: 17.0}
       ramp: 4.0
       hold: 3.0
   - tension:

@@ -121,7 +121,9 @@ class RunContext:
         c = self.mission.control
         layout = self.layout
         self.tension_controller = (
-            DirectTensionController(self.robot, layout, f_min=self.f_min, f_max=self.f_max)
+            DirectTensionController(
+                self.robot, layout, f_min=self.f_min, f_max=self.f_max, damping=c.tension_damping
+            )
             if layout.num_wires
             else None
         )

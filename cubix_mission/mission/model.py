@@ -100,6 +100,7 @@ class ControlSpec:
     f_max: float | None = None
     feedforward: bool = True
     tension_solver: str = "osqp"
+    tension_damping: float = 0.0
 
 
 @dataclass(frozen=True)

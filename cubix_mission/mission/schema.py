@@ -125,6 +125,7 @@ def _control(r: Reader) -> ControlSpec:
         c.error(f"f_min ({f_min} N) must be below f_max ({f_max} N)", "f_min")
     feedforward = c.boolean("feedforward", True)
     solver = c.string("tension_solver", "osqp", choices=["osqp", "quadprog"])
+    damping = c.number("tension_damping", 0.0, lo=0.0, hi=1000.0, unit="N s/m")
     gains = PidGains()
     g = c.section("gains", required=False)
     if g is not None:
@@ -133,7 +134,9 @@ def _control(r: Reader) -> ControlSpec:
         if all(v is not None for v in values.values()):
             gains = PidGains(**values)
     c.finish()
-    return ControlSpec(rate or 1000.0, gains, f_min, f_max, bool(feedforward), solver or "osqp")
+    return ControlSpec(
+        rate or 1000.0, gains, f_min, f_max, bool(feedforward), solver or "osqp", damping or 0.0
+    )
 
 
 def _log(r: Reader) -> LogSpec:
