@@ -14,7 +14,8 @@ State string: ``key:value;`` pairs, e.g.
 vgz:0;templ:60;temph:63;tof:90;h:80;bat:87;baro:488.90;time:12;agx:0.00;
 agy:0.00;agz:-1000.00;``. A line without the fields we need (``yaw``,
 ``vgx``, ``vgy``, ``vgz``, ``h``, ``bat``) or with non-numbers is counted in
-:attr:`TelloLink.malformed_states` and skipped.
+:attr:`TelloLink.malformed_states` and skipped; state from another address
+than ``host`` is counted in ``foreign_states`` and ignored.
 
 Frames and units (converted here only). The SDK does not document them; we
 take, and :mod:`sim.tello_server` serves: ``yaw`` [deg] clockwise seen from
@@ -155,8 +156,9 @@ class TelloLink:
         self.rc_full_scale, self.rc_yaw_full_scale = float(rc_full_scale), float(rc_yaw_full_scale)
         self.intrinsics = intrinsics or tello_edu_intrinsics()
         self._cmd_sock: socket.socket | None = None
-        self.malformed_states = 0
-        self.stray_replies = 0
+        self.malformed_states = 0  #: state datagrams that did not parse
+        self.foreign_states = 0  #: state datagrams from another address than ``host``
+        self.stray_replies = 0  #: replies that came after their command timed out
 
     # -- connection -------------------------------------------------------
     def open(self) -> None:
@@ -173,6 +175,12 @@ class TelloLink:
             raise LinkError(f"cannot bind Tello sockets on {self.bind_host}: {e}") from e
         for s in (cmd, st):
             s.settimeout(0.1)
+        try:
+            self._host_ip = socket.gethostbyname(self.host)
+        except OSError as e:
+            cmd.close()
+            st.close()
+            raise LinkError(f"cannot resolve Tello host {self.host!r}: {e}") from e
         self._cmd_sock, self._state_sock = cmd, st
         self._lock = threading.Lock()  # one command at a time
         self._state_lock = threading.Lock()
@@ -253,12 +261,15 @@ class TelloLink:
     def _state_loop(self) -> None:
         while not self._stop.is_set():
             try:
-                data = self._state_sock.recv(2048)
+                data, addr = self._state_sock.recvfrom(2048)
             except TimeoutError:
                 self._check_silence()
                 continue
             except OSError:
                 return
+            if addr[0] != self._host_ip:
+                self.foreign_states += 1  # another drone (or anyone) on our state port
+                continue
             try:
                 fields = parse_state(data.decode("ascii"))
             except (UnicodeDecodeError, ValueError) as e:
