@@ -107,7 +107,6 @@ class Executor:
         self._residual_since: float | None = None
         self._ticks_since_wire_check = 0
         self._since: dict[str, float] = {}
-        self._last_sent = None
         self._short_flags = np.zeros(mission.robot.num_winches, dtype=bool)
         self._wire_check_every = max(1, int(round(mission.control.rate_hz / 100.0)))
         self._timing: list[float] = []
@@ -217,10 +216,11 @@ class Executor:
     def _tick(self, step: Step | None) -> Fault | None:
         ctx = self.ctx
         state = ctx.state
+        previous = ctx.last_command  # the command the state just read responded to
         c0 = time.perf_counter()
         cmd = ctx.command(state)
         self._timing.append((time.perf_counter() - c0) * 1e6)
-        fault = self._monitor(cmd)
+        fault = self._monitor(cmd, previous)
         if fault is not None:
             ctx.brake()
             cmd = WinchCommand.hold(ctx.robot.num_winches)
@@ -250,7 +250,7 @@ class Executor:
         self._hold_for(0.5)
 
     # -- monitors ------------------------------------------------------------------------------
-    def _monitor(self, cmd: WinchCommand) -> Fault | None:
+    def _monitor(self, cmd: WinchCommand, previous: WinchCommand | None) -> Fault | None:
         ctx = self.ctx
         now = ctx.clock.now()
         lim = self.limits
@@ -279,15 +279,15 @@ class Executor:
                     )
             else:
                 self._residual_since = None
-        fault = self._check_tracking(now) or self._check_currents(cmd, now)
-        if fault is not None:
-            return fault
-        if ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
-            self._ticks_since_wire_check += 1
-            if self._ticks_since_wire_check >= self._wire_check_every:
-                self._ticks_since_wire_check = 0
-                return self._check_wire_lengths(state)
-        return None
+        # The slower monitors run at 100 Hz: their thresholds are tenths of a second.
+        self._ticks_since_wire_check += 1
+        if self._ticks_since_wire_check < self._wire_check_every:
+            return None
+        self._ticks_since_wire_check = 0
+        fault = self._check_tracking(now) or self._check_currents(previous, now)
+        if fault is None and ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
+            fault = self._check_wire_lengths(state)
+        return fault
 
     def _persisting(self, key: str, condition: bool, now: float, limit: float) -> bool:
         """True once ``condition`` has held for ``limit`` seconds (then re-armed)."""
@@ -324,12 +324,10 @@ class Executor:
             )
         return None
 
-    def _check_currents(self, cmd, now: float) -> Fault | None:
+    def _check_currents(self, last: WinchCommand | None, now: float) -> Fault | None:
         """A motor that cannot follow its commanded current (driver saturation,
         supply sag): measured current short of the command for too long."""
         ctx, lim = self.ctx, self.limits
-        last = self._last_sent
-        self._last_sent = cmd
         if last is None or ctx.mode is ControlMode.BRAKE:
             return None
         measured = np.abs(ctx.state.winch_currents)
