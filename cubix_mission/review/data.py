@@ -20,6 +20,7 @@ import yaml
 from cubix_mission.errors import LogError
 from cubix_mission.log import LogReader
 from cubix_mission.schemas import DRONE_TOPIC_PATTERN
+from cubix_mission.spatial import matrix_from_quat_xyzw, rpy_from_matrix
 
 __all__ = ["Series", "DroneData", "RunData", "load_run"]
 
@@ -285,6 +286,10 @@ def load_run(path: str | Path) -> RunData:
         },
         {"position", "quat_xyzw", "tensions", "attached", "anchors"},
     )
+    if len(truth):  # roll, pitch, yaw of the true pose, for tracking against the reference
+        truth.fields["rpy"] = np.array(
+            [rpy_from_matrix(matrix_from_quat_xyzw(q)) for q in truth["quat_xyzw"]]
+        ).reshape(-1, 3)
     return RunData(
         path=Path(path),
         reader=reader,

@@ -157,6 +157,7 @@ def _pose_figure(run: RunData, doc: dict, path: Path) -> None:
     ref_pos = _aligned(st.t, ref, "position")
     ref_rpy = _aligned(st.t, ref, "rpy")
     true_pos = _aligned(st.t, run.truth, "position") if len(run.truth) else None
+    true_rpy = _aligned(st.t, run.truth, "rpy") if len(run.truth) else None
     first = None
     for j in range(6):
         ax = fig.add_subplot(gs[j % 3, j // 3], sharex=first)
@@ -171,11 +172,11 @@ def _pose_figure(run: RunData, doc: dict, path: Path) -> None:
                 np.degrees(ref_rpy[:, k]),
                 _ROT_LABELS[k],
             )
-            truth = None
-        ax.plot(st.t, est, color="C0", lw=1.0, label="q (estimate)")
-        ax.plot(st.t, want, color="k", lw=0.9, ls="--", label="q_ref")
+            truth = np.degrees(true_rpy[:, k]) if true_rpy is not None else None
+        ax.plot(st.t, est, color="C0", lw=0.8, alpha=0.75, label="q (estimate)")
         if truth is not None:
-            ax.plot(st.t, truth, color="0.5", lw=0.6, ls=":", label="truth")
+            ax.plot(st.t, truth, color="C1", lw=0.8, label="true q (simulator)")
+        ax.plot(st.t, want, color="k", lw=1.0, ls="--", label="q_ref")
         _shade(ax, _high_intervals(doc), _SAT_HIGH)
         _shade(ax, _unreal_intervals(doc), _UNREAL)
         _step_lines(ax, doc, labels=j in (0, 3))

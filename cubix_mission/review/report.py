@@ -69,6 +69,9 @@ def _steps(doc: dict, out: list[str]) -> None:
         if tr:
             out.append(f"       rms {_axes(tr['rms'])}")
             out.append(f"       max {_axes(tr['max'])}")
+        tr = rec.get("tracking_truth")
+        if tr:
+            out.append(f"       true rms {_axes(tr['rms'])}, max {_axes(tr['max'])}")
         for name, d in (rec.get("drones") or {}).items():
             out.append(f"       drone {name}: {_drone_line(d)}")
 
@@ -189,6 +192,13 @@ def format_text(doc: dict[str, Any]) -> str:
         out.append(f"  rms {_axes(tr['rms'])}")
         out.append(
             f"  max {_axes(tr['max'])}; largest position error "
+            f"{tr['max_position_error'] * 1e3:.1f} mm at t={tr['max_position_error_t']:.2f} s"
+        )
+    tr = doc["tracking_truth"]
+    if tr:
+        out.append(f"  true pose (simulator): rms {_axes(tr['rms'])}")
+        out.append(
+            f"  true pose (simulator): max {_axes(tr['max'])}; largest position error "
             f"{tr['max_position_error'] * 1e3:.1f} mm at t={tr['max_position_error_t']:.2f} s"
         )
     est = doc["estimate_error"]

@@ -182,22 +182,30 @@ def _outcome(run: RunData, records: list[dict[str, Any]]) -> tuple[str, str]:
 # -- tracking --------------------------------------------------------------------------------
 
 
-def _tracking(run: RunData, t0: float, t1: float) -> dict[str, Any] | None:
-    """Tracking statistics of the pose-control ticks in ``[t0, t1)``, None if there are none."""
+def _tracking(
+    run: RunData, t0: float, t1: float, source: str = "estimate"
+) -> dict[str, Any] | None:
+    """Tracking statistics of the pose-control ticks in ``[t0, t1)``, None if there are none.
+
+    Args:
+        source: ``"estimate"`` (``/cubix/state``, what the controller saw) or ``"truth"``
+            (``/sim/truth``, where the body really was).
+    """
     ref = run.reference
+    pose = run.state if source == "estimate" else run.truth
     mask = ref.window(t0, t1)
-    idx, hit = _match(run.state, ref.t[mask])
+    idx, hit = _match(pose, ref.t[mask])
     if not hit.any():
         return None
     sel = np.nonzero(mask)[0][hit]
     k = idx[hit]
-    e_pos = run.state["position"][k] - ref["position"][sel]
-    e_rot = _wrap(run.state["rpy"][k] - ref["rpy"][sel])
+    e_pos = pose["position"][k] - ref["position"][sel]
+    e_rot = _wrap(pose["rpy"][k] - ref["rpy"][sel])
     err = np.hstack([e_pos, e_rot])
     rms = np.sqrt(np.nanmean(err**2, axis=0))
     peak = np.nanmax(np.abs(err), axis=0)
     pos_norm = np.linalg.norm(e_pos, axis=1)
-    rot = _rotation_angle(run.state["quat_xyzw"][k], ref["quat_xyzw"][sel])
+    rot = _rotation_angle(pose["quat_xyzw"][k], ref["quat_xyzw"][sel])
     worst = int(np.nanargmax(pos_norm))
     return {
         "samples": int(len(k)),
@@ -257,12 +265,14 @@ def _tensions(run: RunData, settings: ReviewSettings) -> dict[str, Any] | None:
         if len(truth) and winch is not None and winch < truth["tensions"].shape[1]:
             f_true = truth["tensions"][:, winch]
             attached = truth["attached"][:, winch] > 0.5
-            if attached.any():
-                row["true_min"] = _f(np.nanmin(f_true[attached]))
-                row["true_max"] = _f(np.nanmax(f_true[attached]))
-                f_min = float(np.nanmin(ten["min"][:, i]))
-                was_taut = np.maximum.accumulate(attached & (f_true >= f_min))
-                slack = attached & was_taut & (f_true < settings.slack_tension)
+            f_min = float(np.nanmin(ten["min"][:, i]))
+            was_taut = np.maximum.accumulate(attached & (f_true >= f_min))
+            taut = attached & was_taut  # from the first time the wire reached f_min
+            span = taut if taut.any() else attached
+            if span.any():
+                row["true_min"] = _f(np.nanmin(f_true[span]))
+                row["true_max"] = _f(np.nanmax(f_true[span]))
+                slack = taut & (f_true < settings.slack_tension)
                 row["slack_time"] = flagged_time(truth.t, slack)
         per_wire.append(row)
     return {
@@ -371,9 +381,10 @@ def summarize(run: RunData, settings: ReviewSettings | None = None) -> dict[str,
     pillars = pillars_of(meta.get("environment") or {})
     for rec in records:
         if rec["start"] is None:
-            rec["tracking"] = None
+            rec["tracking"] = rec["tracking_truth"] = None
             continue
         rec["tracking"] = _tracking(run, rec["start"], rec["end"])
+        rec["tracking_truth"] = _tracking(run, rec["start"], rec["end"], "truth")
         if rec["kind"] == "deploy_anchor":
             rec["drones"] = {
                 name: drone_summary(
@@ -422,6 +433,7 @@ def summarize(run: RunData, settings: ReviewSettings | None = None) -> dict[str,
             for t, m in run.faults
         ],
         "tracking": _tracking(run, -np.inf, np.inf),
+        "tracking_truth": _tracking(run, -np.inf, np.inf, "truth"),
         "estimate_error": _estimate_error(run),
         "tensions": _tensions(run, settings),
         "saturation": _saturation(run, settings) if len(run.tension) else [],

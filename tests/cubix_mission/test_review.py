@@ -262,6 +262,10 @@ def test_review_reports_the_known_tracking_error(capsys, failed_run):
     assert tr["rms"]["y"] == 0.0 and tr["max"]["yaw"] == 0.0
     assert tr["max_position_error"] == pytest.approx(np.hypot(0.003, 0.004), rel=1e-6)
     assert steps["traverse"]["tracking"]["max"]["x"] == pytest.approx(0.0, abs=1e-12)
+    true = steps["move_a"]["tracking_truth"]  # truth is the estimate + 1 mm in x
+    assert true["rms"]["x"] == pytest.approx(0.004, rel=1e-9)
+    assert true["rms"]["z"] == pytest.approx(tr["rms"]["z"], rel=1e-9)
+    assert steps["traverse"]["tracking_truth"]["max"]["x"] == pytest.approx(0.001, rel=1e-9)
     est = doc["estimate_error"]
     assert est["position_max"] == pytest.approx(0.001, rel=1e-6)
 
@@ -499,7 +503,7 @@ def _paths_in_layout(layout: dict) -> list[str]:
             if key in config:
                 out.append(config[key])
         out += list(config.get("topics", {}))
-        if "imageMode" in config:
+        if config.get("imageMode", {}).get("imageTopic"):
             out.append(config["imageMode"]["imageTopic"])
     return out
 
@@ -530,6 +534,7 @@ def test_foxglove_layout_panels_topics_and_fields_exist():
     kinds = {p.split("!")[0] for p in panels}
     assert {"3D", "Plot", "RosOut", "Image", "StateTransitions"} <= kinds
     three_d = next(c for k, c in layout["configById"].items() if k.startswith("3D!"))
+    assert three_d["followTf"] == "world"  # the frame every scene entity is drawn in
     assert {"/scene", "/scene/static"} <= set(three_d["topics"])
     for path in _paths_in_layout(layout):
         topic, _, fields = path.partition(".")
