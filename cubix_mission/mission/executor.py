@@ -14,6 +14,7 @@ from __future__ import annotations
 import enum
 import logging
 import time
+import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -125,7 +126,33 @@ class Executor:
         records: list[dict[str, Any]] = []
         outcome, message = RunOutcome.SUCCEEDED, "all steps succeeded"
         for spec in self.mission.steps:
-            status = self._run_with_policy(spec, records)
+            try:
+                status = self._run_with_policy(spec, records)
+            except Exception as e:  # noqa: BLE001 - a bug must still end in the safe state
+                detail = traceback.format_exc()
+                log.error("internal error in step %s:\n%s", spec.name, detail)
+                ctx.fault(
+                    "internal_error",
+                    spec.name,
+                    f"{type(e).__name__}: {e}",
+                    severity="fatal",
+                    traceback=detail,
+                )
+                outcome = RunOutcome.FAILED
+                message = f"internal error in step {spec.name}: {type(e).__name__}: {e}"
+                records.append(
+                    {
+                        "index": spec.index,
+                        "name": spec.name,
+                        "kind": spec.kind,
+                        "status": "failed",
+                        "message": message,
+                        "attempt": 1,
+                        "t_start": ctx.clock.now(),
+                        "t_end": ctx.clock.now(),
+                    }
+                )
+                break
             if ctx.stop_requested:
                 outcome, message = RunOutcome.STOPPED, f"stopped: {ctx.stop_requested}"
                 break

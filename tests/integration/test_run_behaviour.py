@@ -101,3 +101,24 @@ def test_sigint_stops_safely_and_leaves_a_complete_log(tmp_path):
     assert set(last["modes"]) == {"brake"}  # safe state: every drum held
     _, truth = reader.read_topic("/sim/truth")[-1]
     assert max(abs(v) for v in truth["linear_velocity"]) < 0.5
+
+
+def test_an_internal_error_still_ends_in_the_safe_state(tmp_path, monkeypatch, capsys):
+    """A bug in a step (here: an exception injected into the hold step) is recorded as a
+    fatal fault, the robot is braked, the run exits 1 and the log is complete."""
+    from cubix_mission.mission import steps
+
+    def broken_update(self, ctx):
+        raise RuntimeError("injected bug")
+
+    monkeypatch.setattr(steps.TensionStep, "update", broken_update)
+    log = tmp_path / "bug.mcap"
+    assert main(["run", str(short_mission(tmp_path)), "--log", str(log), "--quiet"]) == 1
+    reader = LogReader(log)
+    assert not reader.truncated
+    faults = [m for _, m in reader.read_topic("/mission/fault")]
+    assert faults[0]["kind"] == "internal_error" and "injected bug" in faults[0]["message"]
+    assert faults[0]["severity"] == "fatal"
+    assert any(f["kind"] == "safe_stop" for f in faults)
+    _, last = reader.read_topic("/cubix/current")[-1]
+    assert set(last["modes"]) == {"brake"}
