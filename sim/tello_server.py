@@ -293,7 +293,8 @@ class SimTelloServer:
             return
         done = p.get("done", False)
         if p["kind"] == "takeoff":
-            done = d.flying and d.odometry()[0][2] >= d.params.hover_height - 0.02
+            config = getattr(d, "params", None) or d.config  # VelocityDrone or sim.drones.SimDrone
+            done = d.flying and d.odometry()[0][2] >= config.hover_height - 0.02
         elif p["kind"] == "land":
             done = not d.flying
         if done:
