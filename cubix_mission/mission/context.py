@@ -86,6 +86,9 @@ class RunContext:
         self.last_command: WinchCommand | None = None
         self.stop_requested: str | None = None
         self._layout: WireLayout | None = None
+        self.tension_damping = mission.control.tension_damping
+        #: duration of the last controller step [us] (logged)
+        self.last_control_us = 0.0
         c = mission.control
         self.f_min = c.f_min if c.f_min is not None else self.robot.f_min
         self.f_max = c.f_max if c.f_max is not None else self.robot.f_max
@@ -122,7 +125,7 @@ class RunContext:
         layout = self.layout
         self.tension_controller = (
             DirectTensionController(
-                self.robot, layout, f_min=self.f_min, f_max=self.f_max, damping=c.tension_damping
+                self.robot, layout, f_min=self.f_min, f_max=self.f_max, damping=self.tension_damping
             )
             if layout.num_wires
             else None
@@ -172,6 +175,14 @@ class RunContext:
         self.reference = reference
         self.reference_step = step
         self.mode = ControlMode.POSE
+
+    def set_tension_damping(self, damping: float) -> float:
+        """Set the direct-tension wire-speed damping [N s/m]; returns the previous value."""
+        previous = self.tension_damping
+        self.tension_damping = damping
+        if self.tension_controller is not None:
+            self.tension_controller.compensator.damping = damping
+        return previous
 
     def brake(self) -> None:
         self.mode = ControlMode.BRAKE

@@ -246,7 +246,8 @@ class Executor:
         previous = ctx.last_command  # the command the state just read responded to
         c0 = time.perf_counter()
         cmd = ctx.command(state)
-        self._timing.append((time.perf_counter() - c0) * 1e6)
+        ctx.last_control_us = (time.perf_counter() - c0) * 1e6
+        self._timing.append(ctx.last_control_us)
         fault = self._monitor(cmd, previous)
         if fault is not None:
             ctx.brake()

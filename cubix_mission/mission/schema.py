@@ -454,12 +454,14 @@ def _p_tension_up(p: Reader, ctx):
     settle_speed = p.number("settle_speed", 0.003, lo=0.0, lo_open=True, unit="m/s")
     settle_time = p.number("settle_time", 0.5, lo=0.0, lo_open=True, unit="s")
     max_reel_in = p.number("max_reel_in", 1.0, lo=0.0, lo_open=True, unit="m")
+    damping = p.number("damping", 100.0, lo=0.0, hi=1000.0, unit="N s/m")
     params = {
         "wires": wires,
         "tension": tension,
         "settle_speed": settle_speed,
         "settle_time": settle_time,
         "max_reel_in": max_reel_in,
+        "damping": damping,
     }
     return (None if None in params.values() else params), 30.0, []
 

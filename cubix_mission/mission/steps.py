@@ -102,9 +102,15 @@ class TensionUpStep(Step):
         super().start(ctx)
         p = self.spec.params
         ctx.set_tension_targets({w: p["tension"] for w in p["wires"]})
+        # Wind against a wire-speed damping: the drum reaches only a few cm/s while the
+        # wire is slack, so it does not snap the wire when it comes taut.
+        self._saved_damping = ctx.set_tension_damping(p["damping"])
         self._winches = [ctx.mission.wire(w).winch for w in p["wires"]]
         self._l0 = ctx.state.wire_lengths[self._winches].copy()
         self._still_since: float | None = None
+
+    def stop(self, ctx: RunContext) -> None:
+        ctx.set_tension_damping(self._saved_damping)
 
     def update(self, ctx: RunContext) -> StepStatus:
         p = self.spec.params

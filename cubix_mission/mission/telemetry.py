@@ -166,6 +166,7 @@ class Telemetry:
                 "current": _l(cmd.currents),
                 "clamped": self._clamped(ctx, cmd),
                 "modes": [_MODE_NAMES[int(m)] for m in cmd.modes],
+                "control_step_us": float(ctx.last_control_us),
             },
         )
         out = cmd.info.get("control")

@@ -159,7 +159,9 @@ CUBIX_CURRENT = _topic(
         "modes": _list(
             _str("WinchMode name"), "per winch: WinchMode name, CURRENT, BRAKE, PAYOUT or OFF"
         ),
+        "control_step_us": _num("wall time of the controller step that computed this command [us]"),
     },
+    optional=("control_step_us",),
 )
 
 MISSION_STEP = _topic(
