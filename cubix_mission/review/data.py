@@ -94,6 +94,7 @@ class RunData:
     steps: list[tuple[float, dict]]
     faults: list[tuple[float, dict]]
     drones: dict[str, DroneData]
+    control_step_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 _TOPICS = frozenset(
@@ -102,6 +103,7 @@ _TOPICS = frozenset(
         "/cubix/reference",
         "/cubix/tension",
         "/cubix/wrench",
+        "/cubix/current",
         "/sim/truth",
         "/mission/step",
         "/mission/fault",
@@ -290,7 +292,16 @@ def load_run(path: str | Path) -> RunData:
         truth.fields["rpy"] = np.array(
             [rpy_from_matrix(matrix_from_quat_xyzw(q)) for q in truth["quat_xyzw"]]
         ).reshape(-1, 3)
+    control_us = np.array(
+        [
+            m["control_step_us"]
+            for _, m in messages.get("/cubix/current", [])
+            if "control_step_us" in m and m["control_step_us"] is not None
+        ],
+        dtype=float,
+    )
     return RunData(
+        control_step_us=control_us,
         path=Path(path),
         reader=reader,
         metadata=meta,

@@ -214,7 +214,13 @@ def format_text(doc: dict[str, Any]) -> str:
         out.append(f"drone {d['name']}: {_drone_line(d)}")
     timing = doc["timing"]
     solve = timing["solve_time_us"]
+    step = timing["control_step_us"]
     line = "timing: control step not logged"
+    if step:
+        line = (
+            f"timing: control step median {step['median']:.0f} us, p99 {step['p99']:.0f} us"
+            f" ({step['samples']} logged)"
+        )
     if solve:
         line += f"; tension solve median {solve['median']:.0f} us, p99 {solve['p99']:.0f} us"
     if timing["real_time_factor"] is not None:

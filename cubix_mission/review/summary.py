@@ -344,11 +344,19 @@ def _timing(run: RunData) -> dict[str, Any]:
     solved = np.array([s != "direct" for s in ten["status"]], dtype=bool) if len(ten) else []
     solve = ten["solve_time_us"][solved] if len(ten) else np.zeros(0)
     out: dict[str, Any] = {
-        "control_step_us": None,  # not in the log (docs/reviewing-runs.md)
+        "control_step_us": None,  # from /cubix/current.control_step_us (logged rate)
         "solve_time_us": None,
         "wall_time": None,
         "real_time_factor": None,
     }
+    steps = run.control_step_us
+    if len(steps):
+        out["control_step_us"] = {
+            "samples": int(len(steps)),
+            "median": _f(np.median(steps)),
+            "p99": _f(np.percentile(steps, 99)),
+            "max": _f(np.max(steps)),
+        }
     if len(solve):
         out["solve_time_us"] = {
             "samples": int(len(solve)),
