@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 
+from cubix_mission.feasibility import tension_headroom
 from cubix_mission.interfaces import WinchCommand, WinchMode
 from cubix_mission.log import Decimator, RunLogger
 from cubix_mission.mission.context import ControlMode, RunContext
@@ -219,6 +220,7 @@ class Telemetry:
                         "saturated_high": sol.saturated_high.tolist(),
                         "status": sol.status.value,
                         "solve_time_us": sol.solve_time * 1e6,
+                        "capacity_indicator": tension_headroom(sol.tensions, ctx.f_min, ctx.f_max),
                     },
                 )
         elif out.tension_reference is not None:
