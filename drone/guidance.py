@@ -62,7 +62,9 @@ class GuidanceConfig:
         kp_yaw: heading gain [1/s].
         max_speed_xy, max_speed_z: command limits [m/s].
         max_yaw_rate: [rad/s].
-        path_speed: nominal speed along the path [m/s].
+        path_speed: nominal speed along the path [m/s]; below the winch's payout
+            speed (its no-load winding speed, 242 mm/s), since the wire's length
+            grows about as fast as the drone flies round the pillar.
         slow_error: tracking error at which the carrot stops [m].
         arrive_tolerance: distance to a path's end that counts as arrived [m].
         approach_standoff: approach point's distance outside the wrap curve [m].
@@ -79,10 +81,10 @@ class GuidanceConfig:
     ki: float = 0.15
     integral_limit: float = 0.3
     kp_yaw: float = 2.0
-    max_speed_xy: float = 0.6
+    max_speed_xy: float = 0.5
     max_speed_z: float = 0.4
     max_yaw_rate: float = math.radians(60.0)
-    path_speed: float = 0.35
+    path_speed: float = 0.2
     slow_error: float = 0.3
     arrive_tolerance: float = 0.12
     approach_standoff: float = 0.6

@@ -187,6 +187,9 @@ class SimWorld:
         self._x_now = np.zeros(n)  # estimate at the current whole step
         self.L0 = np.full(m, float(initial_payout))
         self._L0_previous = self.L0.copy()
+        #: (m,) wire wound round a pillar behind an anchor (sim.wrap): the encoders read
+        #: L0 + offset, the paid-out length, while L0 is the free length to the anchor
+        self.encoder_offsets = np.zeros(m)
         self._k = 0
         self._now = 0.0
         self._first_kick = True
@@ -458,6 +461,10 @@ class SimWorld:
 
     def encoder_readings(self) -> tuple[Array, Array]:
         """Encoder paid-out lengths [m] and rates [m/s]."""
+        if self._fleet is not None and self._fleet.wraps:
+            return self.encoders.measure(
+                self.L0 + self.encoder_offsets, self._L0_previous + self.encoder_offsets, self.dt
+            )
         return self.encoders.measure(self.L0, self._L0_previous, self.dt)
 
     def truth(self) -> dict[str, Any]:
@@ -544,3 +551,59 @@ class SimWorld:
     def drone_truth(self) -> dict[str, Any]:
         """Drone and wire-wrap ground truth (the ``/sim/drones`` topic)."""
         return self.fleet.truth()
+
+    # -------------------------------------------------- wires carried by drones
+    def carry_wire(self, winch: int, drone: str, config: Any = None):
+        """Clip the end of wire ``winch`` to drone ``drone`` (done before takeoff).
+
+        The wire must be untied; its paid-out length becomes the distance from the
+        exit point to the drone. From then on :class:`sim.wrap.WireWrap` models it
+        (payout, wrapping round pillars, catching or slipping at tension-up,
+        release). Returns the wrap.
+
+        Raises:
+            SimError: bad or tied winch, a winch already carried, an unknown drone.
+        """
+        from sim.wrap import WireWrap
+
+        i = self.wires.check_winch(winch)
+        if self.wires.attached[i]:
+            raise SimError(f"wire {i} is tied to an anchor; untie it before a drone carries it")
+        fleet = self.fleet
+        if i in fleet.wraps:
+            raise SimError(f"wire {i} is already carried by drone {fleet.wraps[i].drone.name}")
+        wrap = WireWrap(self, i, fleet.drone(drone), config)
+        exit_point = self.rotation @ self.robot.exit_points_in_body[i] + self.position
+        length = float(np.linalg.norm(wrap.drone.state.position_in_world - exit_point))
+        self.L0[i] = self._L0_previous[i] = min(max(length, 0.0), self.wire_capacity)
+        fleet.wraps[i] = wrap
+        self._event(self._now, "wire_carried", winch=i, drone=drone, length=float(self.L0[i]))
+        return wrap
+
+    def drive_drum(self, winch: int, rate: float) -> None:
+        """Set drum ``winch``'s paid-out rate [m/s] (the payout loop of :mod:`sim.wrap`);
+        the integrator carries it on from there."""
+        self._x[6 + winch] = rate
+        self._x_now[6 + winch] = rate
+
+    def anchor_carried_wire(self, winch: int, anchor_in_world: ArrayLike, wound: float) -> None:
+        """Tie a carried wire at ``anchor_in_world`` with ``wound`` [m] of it round the pillar.
+
+        The free length becomes ``L0 - wound`` and the encoder offset grows by
+        ``wound``, so the encoder reading does not jump.
+        """
+        i = self.wires.check_winch(winch)
+        self.wires.attach(i, anchor_in_world)
+        self.L0[i] -= wound
+        self._L0_previous[i] -= wound
+        self.encoder_offsets[i] += wound
+        self._event(self._now, "wire_attached", winch=i, length=float(self.L0[i]))
+
+    def release_anchored_wire(self, winch: int) -> None:
+        """Untie an anchored carried wire: its wound part is free wire again."""
+        i = self.wires.check_winch(winch)
+        self.wires.detach(i)
+        self.L0[i] += self.encoder_offsets[i]
+        self._L0_previous[i] += self.encoder_offsets[i]
+        self.encoder_offsets[i] = 0.0
+        self._event(self._now, "wire_detached", winch=i)
