@@ -27,13 +27,18 @@ def short_mission(tmp_path: Path) -> Path:
     return p
 
 
+#: wall-clock measurements of this machine: the only fields that differ between runs
+WALL_CLOCK_FIELDS = ("solve_time_us", "control_step_us")
+
+
 def contents(path: Path):
-    reader = LogReader(path)
-    return [
-        (topic, t, json.dumps(m, sort_keys=True))
-        for topic, t, m in reader.messages()
-        if topic not in ("/log",)
-    ]
+    """Every message of the log (the /log text included), wall-clock fields masked."""
+    out = []
+    for topic, t, m in LogReader(path).messages():
+        for key in WALL_CLOCK_FIELDS:
+            m.pop(key, None)
+        out.append((topic, t, json.dumps(m, sort_keys=True)))
+    return out
 
 
 @pytest.mark.slow
@@ -122,3 +127,19 @@ def test_an_internal_error_still_ends_in_the_safe_state(tmp_path, monkeypatch, c
     assert any(f["kind"] == "safe_stop" for f in faults)
     _, last = reader.read_topic("/cubix/current")[-1]
     assert set(last["modes"]) == {"brake"}
+
+
+@pytest.mark.slow
+def test_pose_control_run_is_deterministic_too(tmp_path):
+    text = (ROOT / "missions" / "frame_8wire.yaml").read_text()
+    text = text.split("  - move:\n      name: over_the_box")[0].replace(
+        "name: frame_8wire", "name: frame_lift"
+    )
+    mission = tmp_path / "frame_lift.yaml"
+    mission.write_text(text)
+    logs = [tmp_path / f"lift{i}.mcap" for i in range(2)]
+    for log in logs:
+        assert main(["run", str(mission), "--log", str(log), "--quiet"]) == 0
+    a, b = (contents(p) for p in logs)
+    assert any(topic == "/cubix/wrench" for topic, _, _ in a)
+    assert a == b
