@@ -1,11 +1,15 @@
 """``SimRobot``: the :class:`cubix_mission.interfaces.RobotBackend` of the simulator.
 
 The controller sees the simulated body only as it would see hardware: the pose
-and twist come from the tracking-camera odometry (latest delivered sample,
-with its noise, drift and latency; converted from the camera to the body
-centre by :func:`cubix_mission.odometry.body_from_camera`), the wire lengths
-and speeds from the motor encoders, the currents from the current sensors.
-Nothing in :meth:`SimRobot.read` comes from the world's truth.
+and twist come from the tracking-camera odometry (delivered samples, with their
+noise, drift and latency), run through the robot-side odometry pipeline of
+:mod:`cubix_mission.odometry` (camera -> body centre with the lever-arm term,
+filterpy Kalman filter, prediction to the current time, which also compensates
+the camera's latency); the wire lengths and speeds come from the motor
+encoders, the currents from the current sensors. Nothing in
+:meth:`SimRobot.read` comes from the world's truth. ``filter_odometry=False``
+uses the latest raw sample instead (measured: 1.04 mm vs 0.83 mm RMS tracking
+on a 0.45 m lift with the filter).
 
 The odometry frame is the camera's pose at start-up; the backend places it in
 the world from the start pose it was created with (as a mission's known start
@@ -17,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from cubix_mission.interfaces import RobotState, WinchCommand, WinchMode
-from cubix_mission.odometry import body_from_camera
+from cubix_mission.odometry import OdometryFilter, body_from_camera
 from cubix_mission.spatial import quat_xyzw_from_matrix
 from sim.wires import SimError
 from sim.world import SimWorld
@@ -34,11 +38,16 @@ class SimRobot:
         world: the world it lives in (also the run's clock).
     """
 
-    def __init__(self, world: SimWorld) -> None:
+    def __init__(self, world: SimWorld, filter_odometry: bool = True) -> None:
         self.world = world
         self.num_winches = world.num_winches
         self._last_sample = None
         self._last_body = None
+        self.filter = (
+            OdometryFilter(world.robot.transform_camera_to_body, world.transform_odom_to_world)
+            if filter_odometry
+            else None
+        )
 
     def read(self) -> RobotState:
         """Latest sensor state: odometry (never truth), encoders, measured currents."""
@@ -48,12 +57,23 @@ class SimRobot:
         if sample is None:  # not reachable: the start-up sample is available at t = 0
             raise SimError("no odometry sample yet")
         if sample is not self._last_sample:
-            # The camera delivers at 200 Hz; convert each sample once, not every tick.
+            # The camera delivers at 200 Hz; process each sample once, not every tick.
             self._last_sample = sample
-            self._last_body = body_from_camera(
-                sample, w.robot.transform_camera_to_body, w.transform_odom_to_world
+            if self.filter is not None:
+                self.filter.update(sample)
+            else:
+                self._last_body = body_from_camera(
+                    sample, w.robot.transform_camera_to_body, w.transform_odom_to_world
+                )
+        if self.filter is not None:
+            est = self.filter.estimate(now)
+            T, v, omega = (
+                est.transform_body_to_world,
+                est.linear_velocity_in_world,
+                est.angular_velocity_in_world,
             )
-        T, v, omega = self._last_body
+        else:
+            T, v, omega = self._last_body
         age = now - sample.t
         lengths, speeds = w.encoder_readings()
         return RobotState(

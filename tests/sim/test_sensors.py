@@ -25,7 +25,7 @@ def test_odometry_arrives_at_200_hz_after_5_ms(robot, empty_env):
         robot, empty_env, start_position=(0.0, 0.0, 3.0), odometry=config,
         aero_linear_damping=0.0, aero_angular_damping=0.0,
     )  # fmt: skip
-    backend = SimRobot(world)
+    backend = SimRobot(world, filter_odometry=False)
     for k in range(10, 400, 7):
         world.sleep_until(k * 0.001)
         state = backend.read()
@@ -46,7 +46,7 @@ def test_read_converts_the_camera_pose_back_to_the_body_centre(robot, empty_env)
                      start_rpy=(0.1, -0.05, 0.3), odometry=config)  # fmt: skip
     for i in range(4):
         world.attach_wire(i, FRAME_CORNERS[i], slack=0.0)
-    backend = SimRobot(world)
+    backend = SimRobot(world, filter_odometry=False)
     world.sleep_until(0.3)
     truth, state = world.truth(), backend.read()
     assert state.odometry_age == 0.0
@@ -66,7 +66,7 @@ def test_odometry_white_noise_has_the_configured_spread(robot):
     """Body at rest, noise only (no drift): 1 mm and 0.1 deg per axis, within 10 %."""
     config = OdometryConfig(position_drift=0.0, yaw_drift=0.0)
     world = SimWorld(robot, Environment(), odometry=config, seed=7)
-    backend = SimRobot(world)
+    backend = SimRobot(world, filter_odometry=False)
     world.sleep_until(0.5)
     rest = world.transform_body_to_world.copy()
     positions, angles = [], []
@@ -100,7 +100,7 @@ def test_odometry_drift_is_a_random_walk_of_the_configured_intensity():
 
 def test_lost_tracking_makes_odometry_stale(robot, empty_env):
     world = SimWorld(robot, empty_env)
-    backend = SimRobot(world)
+    backend = SimRobot(world, filter_odometry=False)
     world.sleep_until(0.1)
     world.odometry.enabled = False  # fault hook
     world.sleep_until(0.25)
@@ -125,7 +125,7 @@ def _run(robot, seed: int) -> tuple[str, list]:
     world = SimWorld(robot, Environment(), seed=seed, start_position=(0.05, 0.0, 0.5))
     for i in range(8):
         world.attach_wire(i, FRAME_CORNERS[i], slack=0.0 if i < 4 else -0.001)
-    backend = SimRobot(world)
+    backend = SimRobot(world, filter_odometry=False)
     modes = np.full(8, int(WinchMode.BRAKE))
     modes[0] = int(WinchMode.CURRENT)
     backend.command(WinchCommand(np.r_[0.5, np.zeros(7)], modes))
