@@ -186,8 +186,15 @@ def _run(args, argv) -> int:
     logger = RunLogger(path, metadata=metadata)
     logger.open()
     truth = getattr(world, "truth", None)
+    from cubix_mission.mission.drones import create_drone_links
+
     executor = Executor(
-        mission, backend, world, site=world, telemetry=Telemetry(logger, mission, truth)
+        mission,
+        backend,
+        world,
+        site=world,
+        telemetry=Telemetry(logger, mission, truth),
+        drones=create_drone_links(mission, world),
     )
     interrupts = {"n": 0}
 

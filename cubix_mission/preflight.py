@@ -152,6 +152,10 @@ def _check_step(plan: _Plan, spec: StepSpec, out: list, samples: int) -> None:
     if spec.kind == "attach_anchor":
         for name in p["wires"]:
             plan.attached[name] = plan.mission.wire(name)
+    elif spec.kind == "deploy_anchor":  # a drone ties it at its expected anchor
+        plan.attached[p["wire"]] = plan.mission.wire(p["wire"])
+    elif spec.kind == "release_anchor":
+        plan.attached.pop(p["wire"], None)
     elif spec.kind == "attach_payload":
         plan.payload = plan.mission.environment.payload(p["payload"])
         pl = plan.payload

@@ -3,7 +3,7 @@
 :meth:`Pilot.tick`, at the command rate: read the drone's state (odometry),
 take the newest camera frame if there is one, detect the AprilTags
 (:class:`drone.apriltag.TagDetector`), fuse them (:class:`drone.estimator.PillarEstimator`),
-run the active flight (:class:`drone.guidance.WrapFlight`) or hover, and send
+run the active flight (:class:`drone.guidance.WrapFlight`) or hold position, and send
 the velocity command. It returns a :class:`PilotRecord` of what it saw and did,
 for the log. Guidance sees only the link: frames and odometry, never the
 simulator's truth.
@@ -18,7 +18,7 @@ import numpy as np
 
 from drone.apriltag import TagDetection, TagDetector
 from drone.estimator import EstimatorConfig, PillarEstimator, TagFix, TagMap
-from drone.guidance import Command, GuidanceConfig, WrapFlight
+from drone.guidance import Command, GuidanceConfig, PositionController, WrapFlight
 from drone.link import DroneLink, DroneState, Frame
 
 __all__ = ["Pilot", "PilotRecord"]
@@ -84,6 +84,9 @@ class Pilot:
         self.active: PillarEstimator | None = None
         self.flight: WrapFlight | None = None
         self._detector: TagDetector | None = None
+        self._hold_controller = PositionController(self.guidance)
+        self._hold: tuple[str | None, np.ndarray, float] | None = None
+        self._t_last: float | None = None
 
     @property
     def period(self) -> float:
@@ -108,6 +111,7 @@ class Pilot:
     def fly(self, flight: WrapFlight | None) -> None:
         """Start a flight (its estimator becomes the active one); None hovers."""
         self.flight = flight
+        self._hold = None
         if flight is not None:
             self.active = flight.estimator
             self._detector = None
@@ -142,12 +146,34 @@ class Pilot:
         if self.flight is not None and state.flying and est is not None:
             position, yaw = record.estimate
             command = self.flight.update(record.t, position, yaw)
+        elif state.flying:
+            command = self._hold_command(record)
         else:
             command = Command(np.zeros(3), 0.0, "hover")
+            self._hold = None
+        self._t_last = record.t
         if state.ok and state.flying:
             self.link.send_velocity(command.v_body, command.yaw_rate)
             record.command = command
         return record
+
+    def _hold_command(self, record: PilotRecord) -> Command:
+        """Hold the position and heading where the hold began (the active pillar's frame
+        when there is one, else odometry), so a pull on the wire does not make it drift."""
+        frame = None if self.active is None else self.active.tag_map.pillar
+        if record.estimate is not None and frame is not None:
+            position, yaw = record.estimate
+        else:
+            position, yaw = record.state.position_in_odom, record.state.yaw_in_odom
+        if self._hold is None or self._hold[0] != frame:
+            self._hold = (frame, np.array(position, dtype=float), float(yaw))
+            self._hold_controller.reset()
+        dt = 0.0 if self._t_last is None else max(0.0, record.t - self._t_last)
+        _, target, yaw_target = self._hold
+        v, rate = self._hold_controller.command(
+            dt, np.asarray(position, float), float(yaw), target.copy(), np.zeros(3), yaw_target
+        )
+        return Command(v, rate, "hold")
 
     def world_estimate(self, record: PilotRecord) -> tuple[np.ndarray, float]:
         """The drone's estimated position [m] and heading [rad] in world: the pillar

@@ -194,12 +194,10 @@ class DroneFleet:
                     "position": s.position_in_world.tolist(),
                     "yaw": s.yaw_in_world,
                     "velocity": s.velocity_in_world.tolist(),
-                    "roll": s.roll,
-                    "pitch": s.pitch,
                     "flying": bool(s.flying),
                     "battery": float(d.battery),
                     "odometry_position": position.tolist(),
                 }
             )
-        wraps = [w.truth() for w in self.wraps.values()]
+        wraps = [{k: v for k, v in w.truth().items() if v is not None} for w in self.wraps.values()]
         return {"t": self.world.now(), "drones": drones, "wraps": wraps}

@@ -507,7 +507,14 @@ class SimWorld:
             "exit_points_in_world": exits.tolist(),
             "contact_forces": self._integrator.contact_normal_forces.tolist(),
             "payloads": payloads,
+            **self._drone_truth_fields(),
         }
+
+    def _drone_truth_fields(self) -> dict[str, Any]:
+        if self._fleet is None or not self._fleet.drones:
+            return {}
+        truth = self._fleet.truth()
+        return {"drones": truth["drones"], "wraps": truth["wraps"]}
 
     # ------------------------------------------------------------ drones
     @property
@@ -525,14 +532,26 @@ class SimWorld:
         return self.fleet.drones
 
     def add_drone(
-        self, name: str, position_in_world: ArrayLike, yaw_in_world: float = 0.0, config: Any = None
+        self,
+        name: str,
+        position_in_world: ArrayLike,
+        yaw_in_world: float = 0.0,
+        config: Any = None,
+        **config_fields: Any,
     ):
         """Put a drone on the ground at ``position_in_world`` (z: where it rests) [m, rad].
 
         The world steps it every ``config.step`` (5 ms) after the body's physics;
         its gusts, odometry drift and image noise come from child streams of the
-        run seed (:mod:`sim.fleet`). Returns the :class:`sim.drones.SimDrone`.
+        run seed (:mod:`sim.fleet`). ``config`` is a :class:`sim.drones.SimDroneConfig`;
+        or give some of its fields as keywords. Returns the :class:`sim.drones.SimDrone`.
         """
+        if config_fields:
+            from dataclasses import replace
+
+            from sim.drones import SimDroneConfig
+
+            config = replace(config or SimDroneConfig(), **config_fields)
         return self.fleet.add(name, position_in_world, yaw_in_world, config)
 
     def create_drone_link(self, name: str, **options: Any):

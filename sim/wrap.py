@@ -361,7 +361,10 @@ class WireWrap:
             "winding": self.winding,
             "max_winding": self.max_winding,
             "direction": self.sign,
-            "contacts": [c.point.tolist() for c in self.contacts],
+            "contacts": [
+                {"x": float(c.point[0]), "y": float(c.point[1]), "z": float(c.point[2])}
+                for c in self.contacts
+            ],
             "pillar": self.pillars[self.contacts[0].pillar].name if self.contacts else "",
             "path_length": self.path_length,
             "anchor": None if self.anchor_in_world is None else self.anchor_in_world.tolist(),

@@ -15,7 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from cubix_mission.control import DirectTensionController, PoseController
-from cubix_mission.interfaces import Clock, RobotBackend, RobotState, WinchCommand
+from cubix_mission.interfaces import Clock, RobotBackend, RobotState, WinchCommand, WinchMode
 from cubix_mission.kinematics import WireLayout
 from cubix_mission.mission.model import Mission, WireSpec
 
@@ -86,6 +86,18 @@ class RunContext:
         self.last_command: WinchCommand | None = None
         self.stop_requested: str | None = None
         self._layout: WireLayout | None = None
+        #: drone name -> cubix_mission.mission.drones.DroneRuntime (set by the executor)
+        self.drones: dict[str, Any] = {}
+        #: wire -> drone carrying its end; while not attached its winch pays out
+        self.carried: dict[str, str] = {
+            d.carries: d.name for d in getattr(mission, "drones", ()) if d.carries is not None
+        }
+        #: wire -> drone.wrap_path.WrapPlan flown by deploy_anchor (until released)
+        self.deployed: dict[str, Any] = {}
+        #: wire -> encoder length minus free length, calibrated when a deployed wire
+        #: comes taut (the wire wound round the pillar behind its anchor) [m]
+        self.length_offsets: dict[str, float] = {}
+        self.payout_tension = getattr(mission.control, "payout_tension", 0.15)
         self.tension_damping = mission.control.tension_damping
         #: duration of the last controller step [us] (logged)
         self.last_control_us = 0.0
@@ -115,6 +127,7 @@ class RunContext:
 
     def detach(self, name: str) -> None:
         self.attached.pop(name, None)
+        self.length_offsets.pop(name, None)
         self.taut.discard(name)
         self.tension_targets.pop(name, None)
         self._rebuild_controllers()
@@ -218,5 +231,16 @@ class RunContext:
             cmd = self.tension_controller.step(state, targets)
         else:
             cmd = WinchCommand.hold(n)
+        if self.carried:
+            self.pay_out_carried(cmd)
         self.last_command = cmd
         return cmd
+
+    def pay_out_carried(self, cmd: WinchCommand) -> None:
+        """Winches of wires a drone carries (not anchored) feed wire at ``payout_tension``."""
+        for wire in self.carried:
+            if wire not in self.attached:
+                winch = self.mission.wire(wire).winch
+                cmd.modes[winch] = int(WinchMode.PAYOUT)
+                cmd.currents[winch] = 0.0
+                cmd.payout_tension = self.payout_tension

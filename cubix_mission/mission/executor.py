@@ -20,8 +20,11 @@ from typing import Any
 
 import numpy as np
 
+from cubix_mission.errors import CubixError
 from cubix_mission.interfaces import Clock, RobotBackend, WinchCommand, WinchMode
+from cubix_mission.mission import drone_steps  # noqa: F401 - registers the drone step kinds
 from cubix_mission.mission.context import ControlMode, Fault, RunContext, Site
+from cubix_mission.mission.drones import DroneRuntime
 from cubix_mission.mission.model import Mission, OnFailure, StepSpec
 from cubix_mission.mission.steps import Step, StepFailure, StepStatus, build_step
 from cubix_mission.mission.telemetry import Telemetry
@@ -99,9 +102,13 @@ class Executor:
         site: Site | None = None,
         telemetry: Telemetry | None = None,
         limits: SafetyLimits | None = None,
+        drones: dict | None = None,
     ) -> None:
         self.mission = mission
         self.ctx = RunContext(mission, backend, clock, site)
+        #: drone name -> DroneLink (built by type: cubix_mission.mission.drones)
+        for name, link in (drones or {}).items():
+            self.ctx.drones[name] = DroneRuntime(mission.drone(name), link)
         self.telemetry = telemetry
         self.limits = limits or SafetyLimits()
         self.dt = 1.0 / mission.control.rate_hz
@@ -125,7 +132,11 @@ class Executor:
         self._next_tick = t0
         records: list[dict[str, Any]] = []
         outcome, message = RunOutcome.SUCCEEDED, "all steps succeeded"
-        for spec in self.mission.steps:
+        steps = self.mission.steps
+        if not self._connect_drones():
+            outcome, message = RunOutcome.FAILED, "a drone link did not connect"
+            steps = ()
+        for spec in steps:
             try:
                 status = self._run_with_policy(spec, records)
             except Exception as e:  # noqa: BLE001 - a bug must still end in the safe state
@@ -175,6 +186,8 @@ class Executor:
             self._hold_for(0.2)
         if any(r["status"] == "failed" for r in records) and outcome is RunOutcome.SUCCEEDED:
             message = "all required steps succeeded (some failures were allowed to continue)"
+        for rt in ctx.drones.values():
+            rt.close()
         return RunResult(
             outcome,
             message,
@@ -244,6 +257,8 @@ class Executor:
         ctx = self.ctx
         state = ctx.state
         previous = ctx.last_command  # the command the state just read responded to
+        if ctx.drones:
+            self._service_drones()
         c0 = time.perf_counter()
         cmd = ctx.command(state)
         ctx.last_control_us = (time.perf_counter() - c0) * 1e6
@@ -269,6 +284,8 @@ class Executor:
         """Brake every drum and keep logging for a moment so the log shows the result."""
         ctx = self.ctx
         ctx.brake()
+        for rt in ctx.drones.values():
+            rt.pilot.fly(None)  # drones hover where they are (their wires tether them)
         ctx.fault(
             "safe_stop",
             "executor",
@@ -394,7 +411,8 @@ class Executor:
                 continue
             exit_w = R @ ctx.robot.exit_points_in_body[wire.winch] + p
             geometric = float(np.linalg.norm(wire.anchor_position - exit_w))
-            encoder = float(state.wire_lengths[wire.winch])
+            # a deployed wire: the part wound round the pillar is not free wire
+            encoder = float(state.wire_lengths[wire.winch]) - ctx.length_offsets.get(name, 0.0)
             tol = lim.length_tolerance + lim.length_tolerance_rel * geometric
             if encoder > geometric + tol:
                 return ctx.fault(
@@ -415,6 +433,29 @@ class Executor:
                     geometric_length=geometric,
                 )
         return None
+
+    # -- drones ------------------------------------------------------------------------------
+    def _connect_drones(self) -> bool:
+        ctx = self.ctx
+        for rt in ctx.drones.values():
+            try:
+                rt.connect()
+            except CubixError as e:
+                ctx.fault("drone_link", f"drone/{rt.name}", f"drone {rt.name}: {e}")
+                return False
+        return True
+
+    def _service_drones(self) -> None:
+        """Each drone's guidance at its command rate (DroneRuntime.service)."""
+        ctx = self.ctx
+        now = ctx.clock.now()
+        for rt in ctx.drones.values():
+            try:
+                rt.service(now)
+            except CubixError as e:
+                ctx.fault(
+                    "drone_link", f"drone/{rt.name}", f"drone {rt.name}: {e}", severity="warning"
+                )
 
     def _step_event(self, spec: StepSpec, status: str, message: str, attempt: int) -> None:
         log.info("step %s %s %s", spec.name, status, message)

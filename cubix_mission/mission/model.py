@@ -25,6 +25,9 @@ __all__ = [
     "LogSpec",
     "Mission",
     "STEP_KINDS",
+    "DRONE_STEP_KINDS",
+    "CameraSpec",
+    "DroneSpec",
 ]
 
 
@@ -43,14 +46,21 @@ class WireSpec:
     Attributes:
         name: wire name (default ``w<winch>``).
         winch: winch index on the robot.
-        anchor: named anchor point (``frame.top_px_py``, ``left_tree.high``) or None.
-        anchor_position: resolved anchor position in world [m].
+        anchor: named anchor point (``frame.top_px_py``, ``left_tree.high``), the
+            name of the pillar a drone deploys it round, or None.
+        anchor_position: resolved anchor position in world [m]; for a deployed wire
+            the anchor expected from the plan (the pillar corner where the wire
+            from the start pose first touches, at the deploy step's height); the
+            deploy step recomputes it from the robot's pose when it succeeds.
+        pillar: the pillar a drone deploys this wire round (``anchor: <pillar>``),
+            else None.
     """
 
     name: str
     winch: int
     anchor: str | None
     anchor_position: np.ndarray
+    pillar: str | None = None
 
 
 @dataclass(frozen=True)
@@ -101,6 +111,7 @@ class ControlSpec:
     feedforward: bool = True
     tension_solver: str = "osqp"
     tension_damping: float = 0.0
+    payout_tension: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -130,6 +141,13 @@ class Mission:
     log: LogSpec = field(default_factory=LogSpec)
     max_duration: float = 600.0
     faults: tuple = ()  #: :class:`cubix_mission.faults.FaultSpec` to inject (simulation)
+    drones: tuple = ()  #: :class:`DroneSpec` of the flying anchors
+
+    def drone(self, name: str) -> DroneSpec:
+        for d in self.drones:
+            if d.name == name:
+                return d
+        raise KeyError(name)
 
     def wire(self, name: str) -> WireSpec:
         for w in self.wires:
@@ -137,6 +155,57 @@ class Mission:
                 return w
         raise KeyError(name)
 
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """A drone's camera as the mission configures it.
+
+    Attributes:
+        scale: image size as a fraction of the Tello EDU's 960 x 720 (its
+            intrinsics scaled, :meth:`drone.camera_model.CameraIntrinsics.scaled`).
+        rate_hz: frame rate [Hz].
+        latency: video delay [s].
+        position_in_body: optical centre in the drone's FLU body frame [m].
+        pitch: tilt below the body's x axis [rad] (``pitch_deg`` in YAML).
+        refinement: AprilTag corner refinement (``drone.apriltag.Refinement``).
+    """
+
+    scale: float = 0.5
+    rate_hz: float = 30.0
+    latency: float = 0.1
+    position_in_body: tuple[float, float, float] = (0.05, 0.0, 0.0)
+    pitch: float = 0.0
+    refinement: str = "edges"
+
+
+@dataclass(frozen=True)
+class DroneSpec:
+    """A flying anchor.
+
+    Attributes:
+        name: drone name (log topics ``/drone/<name>/...``).
+        link: link type (``sim``; link factories: :mod:`cubix_mission.mission.drones`).
+        link_params: the link type's own settings (host, port, ...).
+        start_position: where it rests before takeoff [m, world]; its odometry frame
+            starts there.
+        start_yaw: its heading there [rad] (``yaw_deg`` in YAML).
+        carries: the wire whose end is clipped to it, or None.
+        camera: camera settings.
+        guidance: guidance parameters (:class:`drone.guidance.GuidanceConfig`).
+    """
+
+    name: str
+    link: str
+    link_params: dict[str, Any]
+    start_position: np.ndarray
+    start_yaw: float
+    carries: str | None
+    camera: CameraSpec
+    guidance: Any
+
+
+#: steps that fly a drone (drone/wire/pillar fields; :mod:`cubix_mission.mission.drone_steps`)
+DRONE_STEP_KINDS = ("deploy_anchor", "release_anchor", "takeoff", "land")
 
 STEP_KINDS = (
     "attach_anchor",
@@ -147,4 +216,5 @@ STEP_KINDS = (
     "attach_payload",
     "release_payload",
     "parallel",
+    *DRONE_STEP_KINDS,
 )

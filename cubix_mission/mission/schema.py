@@ -27,6 +27,11 @@ from cubix_mission.environment import (
 )
 from cubix_mission.errors import ConfigError, MissionError
 from cubix_mission.layouts import corner_name
+from cubix_mission.mission.drone_schema import (
+    DRONE_PARSERS,
+    parse_drones,
+    resolve_deployed_anchors,
+)
 from cubix_mission.mission.model import (
     STEP_KINDS,
     ControlSpec,
@@ -74,7 +79,9 @@ def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
     start = _start(r, size)
     environment = _environment(r, robot, start)
     wires, declared = _wires(r, robot, environment)
-    steps = _steps(r, declared, environment, robot, control)
+    drones = parse_drones(r, wires, environment)
+    steps = _steps(r, declared, environment, robot, control, wires, drones)
+    wires = resolve_deployed_anchors(r, wires, steps, robot, start, environment)
     faults = _faults(r, declared)
     r.finish()
     problems.raise_if_any(MissionError)
@@ -94,6 +101,7 @@ def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
         log=log,
         max_duration=max_duration,
         faults=faults,
+        drones=drones,
     )
 
 
@@ -126,6 +134,7 @@ def _control(r: Reader) -> ControlSpec:
     feedforward = c.boolean("feedforward", True)
     solver = c.string("tension_solver", "osqp", choices=["osqp", "quadprog"])
     damping = c.number("tension_damping", 0.0, lo=0.0, hi=1000.0, unit="N s/m")
+    payout = c.number("payout_tension", 0.15, lo=0.0, hi=5.0, unit="N")
     gains = PidGains()
     g = c.section("gains", required=False)
     if g is not None:
@@ -135,7 +144,14 @@ def _control(r: Reader) -> ControlSpec:
             gains = PidGains(**values)
     c.finish()
     return ControlSpec(
-        rate or 1000.0, gains, f_min, f_max, bool(feedforward), solver or "osqp", damping or 0.0
+        rate or 1000.0,
+        gains,
+        f_min,
+        f_max,
+        bool(feedforward),
+        solver or "osqp",
+        damping or 0.0,
+        0.15 if payout is None else payout,
     )
 
 
@@ -311,10 +327,23 @@ def _wires(r: Reader, robot: Robot | None, env: Environment):
         if (anchor is None) == (position is None):
             w.error("give exactly one of 'anchor' (a named point) or 'anchor_position' [m]")
             continue
+        pillars = {p.name for p in env.pillars}
+        if anchor is not None and anchor in pillars and anchor not in anchors:
+            # deployed round this pillar by a drone; the anchor point comes from the plan
+            out.append(WireSpec(name, winch, anchor, np.full(3, np.nan), pillar=anchor))
+            continue
         if anchor is not None:
             if anchor not in anchors:
                 choices = ", ".join(sorted(anchors)) or "none defined"
-                w.error(f"unknown anchor {anchor!r}; defined anchors: {choices}", "anchor")
+                w.error(
+                    f"unknown anchor {anchor!r}; defined anchors: {choices}"
+                    + (
+                        f"; pillars (deployed by a drone): {', '.join(sorted(pillars))}"
+                        if pillars
+                        else ""
+                    ),
+                    "anchor",
+                )
                 continue
             position = anchors[anchor]
         out.append(WireSpec(name, winch, anchor, np.asarray(position, dtype=float)))
@@ -352,10 +381,20 @@ def _faults(r: Reader, wire_names) -> tuple:
 _COMMON = ("name", "timeout", "on_failure", "retries")
 
 
-def _steps(r: Reader, wire_names, env: Environment, robot, control: ControlSpec) -> tuple:
+def _steps(
+    r: Reader, wire_names, env: Environment, robot, control: ControlSpec, wires=(), drones=()
+) -> tuple:
     f_min = control.f_min if control.f_min is not None else (robot.f_min if robot else 5.0)
     f_max = control.f_max if control.f_max is not None else (robot.f_max if robot else 180.0)
-    ctx = {"wires": wire_names, "env": env, "f_min": f_min, "f_max": f_max}
+    ctx = {
+        "wires": wire_names,
+        "env": env,
+        "f_min": f_min,
+        "f_max": f_max,
+        "drones": [d.name for d in drones],
+        "wire_pillars": {w.name: w.pillar for w in wires if w.pillar is not None},
+        "carriers": {d.carries: d.name for d in drones if d.carries is not None},
+    }
     return tuple(_step_list(r, "steps", ctx, required=True))
 
 
@@ -443,7 +482,20 @@ def _pose(p: Reader, key: str, required: bool = True) -> PoseSpec | None:
 
 
 def _p_attach_anchor(p: Reader, ctx):
-    wires = _wire_list(p, ctx)
+    deployed = ctx.get("wire_pillars", {})
+    if p.raw("wires", "all") == "all":
+        wires = [w for w in ctx["wires"] if w not in deployed]
+    else:
+        wires = _wire_list(p, ctx)
+        for w in wires or []:
+            if w in deployed:
+                p.error(
+                    f"wire {w} is deployed round pillar {deployed[w]} by a drone: use "
+                    f"deploy_anchor, not attach_anchor",
+                    "wires",
+                )
+                wires = None
+                break
     slack = p.number("slack", 0.02, lo=0.0, hi=1.0, unit="m")
     return (None if None in (wires, slack) else {"wires": wires, "slack": slack}), 10.0, []
 
@@ -557,4 +609,5 @@ _PARSERS = {
     "attach_payload": _p_attach_payload,
     "release_payload": _p_release_payload,
     "parallel": _p_parallel,
+    **DRONE_PARSERS,
 }

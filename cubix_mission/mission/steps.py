@@ -128,6 +128,7 @@ class TensionUpStep(Step):
                 self._still_since = now
             elif now - self._still_since >= p["settle_time"]:
                 ctx.taut.update(p["wires"])
+                self._calibrate_deployed(ctx)
                 return self.succeed(
                     f"{len(self._winches)} wires taut at {p['tension']:.0f} N; "
                     f"reeled in {', '.join(f'{x:.3f}' for x in reeled)} m"
@@ -135,6 +136,19 @@ class TensionUpStep(Step):
         else:
             self._still_since = None
         return StepStatus.RUNNING
+
+    def _calibrate_deployed(self, ctx: RunContext) -> None:
+        """A wire a drone wrapped round a pillar is paid out beyond its anchor (the loop):
+        once taut, its encoder length minus the exit-to-anchor distance is that part."""
+        s = ctx.state
+        for name in self.spec.params["wires"]:
+            if name in ctx.deployed and name in ctx.attached:
+                wire = ctx.attached[name]
+                exit_w = (
+                    s.rotation @ ctx.robot.exit_points_in_body[wire.winch] + s.position_in_world
+                )
+                geometric = float(np.linalg.norm(wire.anchor_position - exit_w))
+                ctx.length_offsets[name] = float(s.wire_lengths[wire.winch]) - geometric
 
 
 def _pose_of(spec: PoseSpec) -> Pose:

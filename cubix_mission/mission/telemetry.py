@@ -17,7 +17,14 @@ from cubix_mission.interfaces import WinchCommand, WinchMode
 from cubix_mission.log import Decimator, RunLogger
 from cubix_mission.mission.context import ControlMode, RunContext
 from cubix_mission.mission.model import Mission, StepSpec
-from cubix_mission.scene import WireView, frame_transforms, log_message, scene_update, static_scene
+from cubix_mission.scene import (
+    DroneView,
+    WireView,
+    frame_transforms,
+    log_message,
+    scene_update,
+    static_scene,
+)
 from cubix_mission.spatial import quat_xyzw_from_matrix, rpy_from_matrix
 
 __all__ = ["Telemetry", "truth_message"]
@@ -61,6 +68,7 @@ def truth_message(raw: dict) -> dict:
             }
             for n, p in raw["payloads"].items()
         ],
+        **{k: raw[k] for k in ("drones", "wraps") if k in raw},
     }
 
 
@@ -126,6 +134,10 @@ class Telemetry:
                 log_message(f.t, f.severity, f"fault {f.kind} ({f.source}): {f.message}"),
             )
         ctx.pending_faults.clear()
+        for rt in ctx.drones.values():  # /drone/<name>/* from each drone's pilot ticks
+            for topic, t_msg, message in rt.messages:
+                w(topic, t_msg, message)
+            rt.messages.clear()
         if not self._static_written:
             w("/scene/static", t, static_scene(t, self.mission.environment))
             self._static_written = True
@@ -251,6 +263,32 @@ class Telemetry:
                 flags[winch] = bool(out.clamped[k])
         return flags
 
+    @staticmethod
+    def _drones(ctx: RunContext, truth: dict | None) -> list[DroneView]:
+        """Drones where the simulator has them, else where they estimate they are."""
+        if truth is not None and truth.get("drones"):
+            return [DroneView(d["name"], d["position"], d["yaw"]) for d in truth["drones"]]
+        out = []
+        for rt in ctx.drones.values():
+            if rt.last is not None:
+                position, yaw = rt.pilot.world_estimate(rt.last)
+                out.append(DroneView(rt.name, _l(position), float(yaw)))
+        return out
+
+    @staticmethod
+    def _carried_wire(name, exit_point, wrap: dict, truth: dict, ctx) -> list[WireView]:
+        """A wire a drone carries: exit point, its contacts round a pillar, the drone."""
+        drone = next((d for d in truth.get("drones", []) if d["name"] == wrap["drone"]), None)
+        contacts = [[c["x"], c["y"], c["z"]] for c in wrap.get("contacts", [])]
+        points = [list(exit_point), *contacts]
+        if drone is not None:
+            points.append(drone["position"])
+        tension = ctx.payout_tension
+        return [
+            WireView(f"{name}/{k}", points[k], points[k + 1], tension, ctx.f_max, False)
+            for k in range(len(points) - 1)
+        ]
+
     def _draw(self, ctx: RunContext, t: float) -> None:
         truth = self.last_truth
         robot = ctx.robot
@@ -266,9 +304,14 @@ class Telemetry:
             tensions = [0.0] * robot.num_winches
         exits = robot.exit_points_in_body @ T[:3, :3].T + T[:3, 3]
         wires = []
+        carried = {c["winch"]: c for c in (truth or {}).get("wraps", [])}
         for spec in ctx.mission.wires:
             attached = spec.name in ctx.attached
-            anchor = spec.anchor_position if attached else exits[spec.winch]
+            anchor = ctx.attached[spec.name].anchor_position if attached else exits[spec.winch]
+            wrap = carried.get(spec.winch)
+            if wrap is not None and wrap["state"] == "carried":
+                wires += self._carried_wire(spec.name, exits[spec.winch], wrap, truth, ctx)
+                continue
             wires.append(
                 WireView(
                     spec.name,
@@ -298,6 +341,7 @@ class Telemetry:
                 wires=wires,
                 environment=ctx.mission.environment,
                 payload_poses=payloads,
+                drones=self._drones(ctx, truth),
                 include_static=False,
             ),
         )

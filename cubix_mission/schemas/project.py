@@ -268,6 +268,38 @@ _PAYLOAD = _obj(
     required=["name", "position", "quat_xyzw"],
 )
 
+_DRONE_TRUTH = _obj(
+    {
+        "name": _str("drone name"),
+        "position": _vec("true drone centre in world [m]", 3),
+        "yaw": _num("true heading about world z [rad]"),
+        "velocity": _vec("true velocity in world [m/s]", 3),
+        "flying": _bool("airborne"),
+        "battery": _num("state of charge, 0 to 1 [-]"),
+        "odometry_position": _vec("the drone's own (drifting) odometry position [m]", 3),
+    },
+    required=["name", "position", "yaw"],
+)
+
+_WRAP_TRUTH = _obj(
+    {
+        "winch": _int("winch of the wire"),
+        "drone": _str("drone carrying its end"),
+        "state": _str("carried (the drone holds the end) or anchored", ("carried", "anchored")),
+        "winding": _num("winding angle round the pillar now [rad]"),
+        "max_winding": _num("largest winding angle so far [rad]"),
+        "direction": _int(
+            "wrap sign: 1 counter-clockwise seen from above, -1 clockwise, 0 none", minimum=-1
+        ),
+        "contacts": _list(_point("corner point [m]"), "pillar corners the wire touches [m]"),
+        "pillar": _str("pillar of the first contact, empty when none"),
+        "path_length": _num("wire length from the exit point over the contacts to the drone [m]"),
+        "anchor": _vec("anchor point when anchored [m]", 3),
+        "drone_clearance": _num("drone centre to the nearest pillar section [m]"),
+    },
+    required=["winch", "drone", "state", "winding"],
+)
+
 SIM_TRUTH = _topic(
     "cubix_mission.SimTruth",
     "Simulator ground truth (only in simulated runs).",
@@ -289,7 +321,10 @@ SIM_TRUTH = _topic(
             _bool("broken"), "per wire: the wire broke (tension above its breaking strength)"
         ),
         "payloads": _list(_PAYLOAD, "payloads in the world"),
+        "drones": _list(_DRONE_TRUTH, "simulated drones (flying anchors)"),
+        "wraps": _list(_WRAP_TRUTH, "wires carried by drones: their wrap round pillars"),
     },
+    optional=("drones", "wraps"),
 )
 
 #: topic -> (schema name, schema) for the fixed project topics.

@@ -1,0 +1,307 @@
+"""The flying-anchor parts of a mission file: ``drones:``, deployed wires, drone steps.
+
+Format (``docs/missions.md``):
+
+- ``drones[]``: ``name``, ``link`` (``{type: sim}`` by default; other types take
+  their own keys), ``start: {position, yaw_deg}`` (resting on the ground),
+  ``carries`` (the wire whose end is clipped to it), ``camera: {scale, rate_hz,
+  latency, position_in_body, pitch_deg, refinement}``, ``guidance`` (any
+  :class:`drone.guidance.GuidanceConfig` field).
+- a wire with ``anchor: <pillar name>`` is deployed by a drone round that
+  pillar; its anchor point is computed (:func:`expected_anchor`).
+- steps ``deploy_anchor``, ``release_anchor``, ``takeoff``, ``land``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import fields, replace
+from typing import Any
+
+import numpy as np
+
+from cubix_mission.environment import Environment, Pillar
+from cubix_mission.mission.model import CameraSpec, DroneSpec, PoseSpec, StepSpec, WireSpec
+from cubix_mission.spatial import matrix_from_rpy
+from cubix_mission.yamlio import Reader
+from drone.guidance import GuidanceConfig
+from drone.wrap_path import Section
+
+__all__ = [
+    "LINK_TYPES",
+    "parse_drones",
+    "expected_anchor",
+    "resolve_deployed_anchors",
+    "DRONE_PARSERS",
+]
+
+#: link types a mission may name (factories in :mod:`cubix_mission.mission.drones`)
+LINK_TYPES = ("sim", "mavlink", "tello")
+_NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
+_REFINEMENTS = ("none", "subpix", "apriltag", "edges")
+
+
+def parse_drones(r: Reader, wires: tuple[WireSpec, ...], env: Environment) -> tuple:
+    """The ``drones`` section (module docstring)."""
+    out: list[DroneSpec] = []
+    deployed = {w.name for w in wires if w.pillar is not None}
+    carried: dict[str, str] = {}
+    for path, data in r.items("drones", required=False):
+        d = r.sub(path, data)
+        name = d.string("name")
+        if name is not None and (not name or not set(name) <= _NAME_OK):
+            d.error(f"drone name must be letters, digits, '_' or '-', got {name!r}", "name")
+            name = None
+        if name is not None and name in [x.name for x in out]:
+            d.error(f"drone name {name!r} is used twice", "name")
+        link, params = _link(d)
+        start = d.section("start", required=True)
+        position = yaw = None
+        if start is not None:
+            position = start.vector("position", 3, unit="m")
+            yaw = start.number("yaw_deg", 0.0, lo=-180.0, hi=180.0, unit="deg")
+            start.finish()
+        carries = d.string("carries", None)
+        if carries is not None:
+            if carries not in deployed:
+                d.error(
+                    f"drone {name} carries {carries!r}, which is not a wire deployed round a "
+                    f"pillar (anchor: <pillar>); deployed wires: {', '.join(sorted(deployed))}",
+                    "carries",
+                )
+            elif carries in carried:
+                d.error(f"wire {carries} is carried by drone {carried[carries]} already", "carries")
+            else:
+                carried[carries] = name
+        camera = _camera(d)
+        guidance = _guidance(d)
+        d.finish()
+        if None in (name, link, position, yaw, camera, guidance):
+            continue
+        out.append(
+            DroneSpec(
+                name,
+                link,
+                params,
+                np.array(position),
+                math.radians(yaw),
+                carries,
+                camera,
+                guidance,
+            )
+        )
+    for wire in sorted(deployed - set(carried)):
+        r.error(f"wire {wire} is deployed round a pillar but no drone carries it (carries: {wire})")
+    return tuple(out)
+
+
+def _link(d: Reader) -> tuple[str | None, dict[str, Any]]:
+    value = d.raw("link", {"type": "sim"})
+    if not isinstance(value, dict):
+        d.error(f"expected a mapping like {{type: sim}}, got {value!r}", "link")
+        return None, {}
+    link = d.sub((*d.path, "link"), value)
+    kind = link.string("type", "sim", choices=LINK_TYPES)
+    params = {k: v for k, v in value.items() if k != "type"}
+    if kind == "sim":
+        link.finish()
+    return kind, params
+
+
+def _camera(d: Reader) -> CameraSpec | None:
+    c = d.section("camera", required=False)
+    if c is None:
+        return CameraSpec()
+    base = CameraSpec()
+    scale = c.number("scale", base.scale, lo=0.05, hi=1.0)
+    rate = c.number("rate_hz", base.rate_hz, lo=1.0, hi=120.0, unit="Hz")
+    latency = c.number("latency", base.latency, lo=0.0, hi=0.9, unit="s")
+    position = c.vector("position_in_body", 3, list(base.position_in_body), unit="m")
+    pitch = c.number("pitch_deg", 0.0, lo=-90.0, hi=90.0, unit="deg")
+    refinement = c.string("refinement", base.refinement, choices=_REFINEMENTS)
+    c.finish()
+    if scale is not None and abs(960 * scale - round(960 * scale)) > 1e-9:
+        c.error(f"scale {scale} does not give whole pixels of 960 x 720", "scale")
+        return None
+    if scale is not None and abs(720 * scale - round(720 * scale)) > 1e-9:
+        c.error(f"scale {scale} does not give whole pixels of 960 x 720", "scale")
+        return None
+    if None in (scale, rate, latency, position, pitch, refinement):
+        return None
+    return CameraSpec(scale, rate, latency, tuple(position), math.radians(pitch), refinement)
+
+
+def _guidance(d: Reader) -> GuidanceConfig | None:
+    g = d.section("guidance", required=False)
+    if g is None:
+        return GuidanceConfig()
+    values = {}
+    for f in fields(GuidanceConfig):
+        v = g.number(f.name, getattr(GuidanceConfig(), f.name), lo=0.0, lo_open=True)
+        if v is None:
+            return None
+        values[f.name] = v
+    g.finish()
+    try:
+        return GuidanceConfig(**values)
+    except ValueError as e:
+        g.error(str(e))
+        return None
+
+
+# -- deployed anchors --------------------------------------------------------------
+
+
+def expected_anchor(
+    pillar: Pillar, exit_in_world: np.ndarray, height: float, direction: int
+) -> np.ndarray:
+    """Where a wire wrapped round ``pillar`` holds: the corner the wire from the exit
+    point first touches (with the pillar on its left for a counter-clockwise wrap),
+    at the anchoring height [m, world] (:mod:`drone.wrap_path`)."""
+    section = Section.from_size(pillar.size)
+    origin = np.asarray(pillar.position, dtype=float)[:2]
+    robot_xy = np.asarray(exit_in_world, dtype=float)[:2] - origin
+    corner = section.corners[section.supporting_corner(robot_xy, direction, outgoing=False)]
+    return np.array([corner[0] + origin[0], corner[1] + origin[1], float(height)])
+
+
+def _deploy_steps(steps) -> list[StepSpec]:
+    out = []
+    for s in steps:
+        if s.kind == "deploy_anchor":
+            out.append(s)
+        out += _deploy_steps(s.children)
+    return out
+
+
+def resolve_deployed_anchors(
+    r: Reader, wires: tuple, steps: tuple, robot, start: PoseSpec, env: Environment
+) -> tuple:
+    """Fill in the expected anchor of every deployed wire from its first deploy step.
+
+    Raises nothing; reports a deployed wire that no ``deploy_anchor`` step deploys.
+    """
+    if robot is None:
+        return wires
+    deploys = {}
+    for s in _deploy_steps(steps):
+        deploys.setdefault(s.params["wire"], s)
+    R = matrix_from_rpy(start.rpy)
+    out = []
+    for w in wires:
+        if w.pillar is None:
+            out.append(w)
+            continue
+        step = deploys.get(w.name)
+        if step is None:
+            r.error(
+                f"wire {w.name} is anchored on pillar {w.pillar} but no deploy_anchor step "
+                f"deploys it",
+                "wires",
+            )
+            out.append(w)
+            continue
+        pillar = next(p for p in env.pillars if p.name == w.pillar)
+        exit_in_world = R @ robot.exit_points_in_body[w.winch] + start.position
+        anchor = expected_anchor(
+            pillar, exit_in_world, step.params["height"], step.params["direction"]
+        )
+        out.append(replace(w, anchor_position=anchor))
+    return tuple(out)
+
+
+# -- steps ------------------------------------------------------------------------
+
+
+def _drone(p: Reader, ctx: dict) -> str | None:
+    name = p.string("drone")
+    names = ctx.get("drones", [])
+    if name is not None and name not in names:
+        p.error(f"unknown drone {name!r}; drones: {', '.join(names) or 'none'}", "drone")
+        return None
+    return name
+
+
+def _carried_wire(p: Reader, ctx: dict, drone: str | None) -> str | None:
+    wire = p.string("wire")
+    if wire is None:
+        return None
+    pillars = ctx.get("wire_pillars", {})
+    if wire not in pillars:
+        choices = ", ".join(sorted(pillars)) or "none"
+        p.error(
+            f"wire {wire!r} is not deployed round a pillar (anchor: <pillar>); deployed "
+            f"wires: {choices}",
+            "wire",
+        )
+        return None
+    carrier = ctx.get("carriers", {}).get(wire)
+    if drone is not None and carrier is not None and carrier != drone:
+        p.error(f"wire {wire} is carried by drone {carrier}, not {drone}", "drone")
+        return None
+    return wire
+
+
+def _p_deploy_anchor(p: Reader, ctx):
+    drone = _drone(p, ctx)
+    wire = _carried_wire(p, ctx, drone)
+    pillar_of_wire = ctx.get("wire_pillars", {}).get(wire)
+    pillar = p.string("pillar", pillar_of_wire)
+    if wire is not None and pillar is not None and pillar != pillar_of_wire:
+        p.error(f"wire {wire} is declared round pillar {pillar_of_wire}, not {pillar}", "pillar")
+        pillar = None
+    found = [x for x in ctx["env"].pillars if x.name == pillar]
+    height = p.number("height", unit="m")
+    if found and height is not None:
+        x = found[0]
+        margin = 0.1
+        if not x.z_bottom + margin <= height <= x.z_top - margin:
+            p.error(
+                f"anchoring height {height} m is outside pillar {pillar} "
+                f"[{x.z_bottom + margin:.2f}, {x.z_top - margin:.2f}] m",
+                "height",
+            )
+            height = None
+    turns = p.number("turns", 1.0, lo=0.25, hi=3.0)
+    crossing = p.number("crossing_deg", 40.0, lo=0.0, hi=180.0, unit="deg")
+    clearance = p.number("clearance", 0.4, lo=0.2, hi=1.5, unit="m")
+    direction = p.string("direction", "ccw", choices=["ccw", "cw"])
+    departure = p.number("departure", 0.2, lo=0.05, hi=1.0, unit="m")
+    params = {
+        "drone": drone,
+        "wire": wire,
+        "pillar": pillar,
+        "height": height,
+        "turns": turns,
+        "crossing": None if crossing is None else math.radians(crossing),
+        "clearance": clearance,
+        "direction": {"ccw": 1, "cw": -1}.get(direction),
+        "departure": departure,
+    }
+    return (None if None in params.values() else params), 240.0, []
+
+
+def _p_release_anchor(p: Reader, ctx):
+    drone = _drone(p, ctx)
+    wire = _carried_wire(p, ctx, drone)
+    slack_time = p.number("slack_time", 1.5, lo=0.0, hi=30.0, unit="s")
+    params = {"drone": drone, "wire": wire, "slack_time": slack_time}
+    return (None if None in params.values() else params), 240.0, []
+
+
+def _p_takeoff(p: Reader, ctx):
+    drone = _drone(p, ctx)
+    return (None if drone is None else {"drone": drone}), 20.0, []
+
+
+def _p_land(p: Reader, ctx):
+    drone = _drone(p, ctx)
+    return (None if drone is None else {"drone": drone}), 30.0, []
+
+
+DRONE_PARSERS = {
+    "deploy_anchor": _p_deploy_anchor,
+    "release_anchor": _p_release_anchor,
+    "takeoff": _p_takeoff,
+    "land": _p_land,
+}
