@@ -24,7 +24,7 @@ from cubix_mission.errors import CubixError
 from cubix_mission.interfaces import Clock, RobotBackend, WinchCommand, WinchMode
 from cubix_mission.mission import drone_steps  # noqa: F401 - registers the drone step kinds
 from cubix_mission.mission.context import ControlMode, Fault, RunContext, Site
-from cubix_mission.mission.drones import DroneRuntime
+from cubix_mission.mission.drones import DroneRuntime, create_drone_links
 from cubix_mission.mission.model import Mission, OnFailure, StepSpec
 from cubix_mission.mission.steps import Step, StepFailure, StepStatus, build_step
 from cubix_mission.mission.telemetry import Telemetry
@@ -91,6 +91,9 @@ class Executor:
         clock: time source (the simulator world in simulation).
         site: wire/payload actions (the world in simulation).
         telemetry: logging sink (None: no log).
+        drones: drone name -> :class:`drone.link.DroneLink`; None builds the mission's
+            links by type (:func:`cubix_mission.mission.drones.create_drone_links`, with
+            ``site`` as the world).
         truth: callable returning ground truth (simulation only) or None.
     """
 
@@ -106,7 +109,10 @@ class Executor:
     ) -> None:
         self.mission = mission
         self.ctx = RunContext(mission, backend, clock, site)
-        #: drone name -> DroneLink (built by type: cubix_mission.mission.drones)
+        #: drone name -> DroneLink (built by type: cubix_mission.mission.drones); None
+        #: builds the mission's drones' links with the site as the world
+        if drones is None and mission.drones:
+            drones = create_drone_links(mission, site)
         for name, link in (drones or {}).items():
             self.ctx.drones[name] = DroneRuntime(mission.drone(name), link)
         self.telemetry = telemetry
