@@ -6,7 +6,9 @@ whether a payload is hooked, and for every ``move`` samples the whole spline:
 - wire length within the drum's capacity (5.3 m of wire) at every sample;
 - winch speed limit (:func:`~cubix_mission.wire_speed.check_wire_speeds`);
 - no wire cuts through the body (the straight wire from its exit point must
-  stay outside the cube);
+  stay outside the cube), a pillar or a tree trunk (other than the one it is
+  tied to); a wire through a platform's top is reported as a warning (the
+  simulator models platforms as their top slab only);
 - wrench feasibility: the capacity margin (hyperplane shifting,
   :func:`~cubix_mission.feasibility.capacity_margin`) for gravity of the body
   and any hooked payload plus a disturbance box stays above ``min_margin``
@@ -29,6 +31,7 @@ from cubix_mission.dynamics import BodyModel
 from cubix_mission.feasibility import capacity_margin
 from cubix_mission.kinematics import WireLayout, exit_points_in_world
 from cubix_mission.mission.model import Mission, PoseSpec, StepSpec
+from cubix_mission.obstacles import obstacles_of
 from cubix_mission.spatial import matrix_from_rpy
 from cubix_mission.trajectory import Pose, Trajectory
 from cubix_mission.wire_speed import check_wire_speeds
@@ -208,6 +211,16 @@ def _check_move(plan: _Plan, spec: StepSpec, v: StepVerdict, samples: int) -> No
                 f"duration {speed.shortest_feasible_duration:.2f} s"
             )
     half = 0.5 * robot.size
+    env = plan.mission.environment
+    obstacles = obstacles_of(env)
+    platforms = {p.name for p in env.platforms}
+    owners = {}  # wire name -> the tree or pillar it is tied to
+    for wire in plan.attached.values():
+        owner = getattr(wire, "pillar", None) or (
+            wire.anchor.split(".")[0] if wire.anchor else None
+        )
+        if owner is not None:
+            owners[wire.name] = owner
     hw = np.array([plan.dist.force] * 3 + [plan.dist.moment] * 3)
     worst = np.inf
     reported: set[str] = set()
@@ -228,6 +241,20 @@ def _check_move(plan: _Plan, spec: StepSpec, v: StepVerdict, samples: int) -> No
                     f"wire {name} needs {lengths[k]:.2f} m, more than the "
                     f"{robot.winch.wire_capacity} m on its drum, {where}"
                 )
+            for obstacle in obstacles:
+                key = f"obs{name}{obstacle.name}"
+                if key in reported or obstacle.name == owners.get(name):
+                    continue  # a wire tied round a tree or pillar touches its own
+                if obstacle.hit_by(exits[k], anchors[k]):
+                    reported.add(key)
+                    if obstacle.name in platforms:
+                        v.notes.append(
+                            f"warning: wire {name} passes through the top of platform "
+                            f"{obstacle.name} {where} (platforms are modelled as their top "
+                            f"slab only; check the real stand's shape)"
+                        )
+                    else:
+                        v.fail(f"wire {name} passes through {obstacle.name} {where}")
             anchor_body = R.T @ (anchors[k] - pos)
             if (
                 _segment_enters_cube(exits_body[k], anchor_body, half)

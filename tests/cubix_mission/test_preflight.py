@@ -83,3 +83,21 @@ def test_wire_through_the_body_and_too_long_wires(tmp_path):
     q.write_text(far)
     msgs = [m for s in check_mission(load_mission(q)).steps for m in s.problems]
     assert any("more than the 5.3 m on its drum" in m for m in msgs)
+
+
+def test_wire_through_a_pillar_fails_and_through_a_platform_top_warns(tmp_path):
+    text = FRAME.replace(
+        "  platforms:",
+        "  pillars:\n    - {name: post, position: [0.3, 0.3], size: [0.1, 0.1], z_bottom: 0.0, "
+        "z_top: 1.0}\n  platforms:",
+    )
+    p = tmp_path / "post.yaml"
+    p.write_text(text)
+    report = check_mission(load_mission(p))
+    assert not report.flyable
+    msgs = [m for s in report.steps for m in s.problems]
+    assert any("passes through post" in m for m in msgs)
+    notes = [
+        n for s in check_mission(load_mission(MISSIONS / "frame_8wire.yaml")).steps for n in s.notes
+    ]
+    assert any("top of platform platform" in n for n in notes)
