@@ -43,6 +43,8 @@ class DroneFleet:
         self.drones: dict[str, SimDrone] = {}
         self.links: dict[str, SimDroneLink] = {}
         self.wraps: dict[int, Any] = {}  #: winch -> sim.wrap.WireWrap
+        #: drone name -> simulated protocol endpoint serving it (``stop()``), if any
+        self.endpoints: dict[str, Any] = {}
         self._every = 0
         self._renderers: dict[tuple, tuple[TagRenderer, TagRenderer]] = {}
 
@@ -160,10 +162,14 @@ class DroneFleet:
 
     # ------------------------------------------------------------------ faults
     def inject_fault(self, fault, t: float) -> None:
-        """``drone_link_loss`` (link stale) or ``tag_occlusion`` (tags not seen)."""
+        """``drone_link_loss`` (link stale; a protocol endpoint serving the drone is
+        stopped for good) or ``tag_occlusion`` (tags not seen)."""
         link = self._link_for_fault(fault)
         if fault.kind == "drone_link_loss":
             link.lost = True
+            endpoint = self.endpoints.get(fault.params["drone"])
+            if endpoint is not None:  # a MAVLink / Tello endpoint: the drone goes silent
+                endpoint.stop()
         elif fault.kind == "tag_occlusion":
             link.tags_hidden = True
         else:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from cubix_mission.environment import Environment, Pillar
+from cubix_mission.mission.link_types import PROTOCOL_LINK_TYPES, parse_link_fields
 from cubix_mission.mission.model import CameraSpec, DroneSpec, PoseSpec, StepSpec, WireSpec
 from cubix_mission.spatial import matrix_from_rpy
 from cubix_mission.yamlio import Reader
@@ -105,6 +106,10 @@ def _link(d: Reader) -> tuple[str | None, dict[str, Any]]:
     params = {k: v for k, v in value.items() if k != "type"}
     if kind == "sim":
         link.finish()
+    elif kind in PROTOCOL_LINK_TYPES:
+        params = parse_link_fields(link, kind)
+        if params is None:
+            return None, {}
     return kind, params
 
 

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from cubix_mission.errors import ConfigError
+from cubix_mission.mission.link_types import PROTOCOL_LINK_TYPES, create_protocol_link
 from cubix_mission.mission.model import CameraSpec, DroneSpec, Mission
 from cubix_mission.scene import compressed_image
 from cubix_mission.spatial import quat_xyzw_from_matrix
@@ -98,6 +99,8 @@ def _sim_link(spec: DroneSpec, mission: Mission, world: Any) -> DroneLink:
 
 
 register_link_type("sim", _sim_link)
+for _kind in PROTOCOL_LINK_TYPES:  # MAVLink and Tello drones, real or served on loopback
+    register_link_type(_kind, create_protocol_link)
 
 
 def create_drone_link(spec: DroneSpec, mission: Mission, world: Any = None) -> DroneLink:
