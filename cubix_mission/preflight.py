@@ -151,11 +151,13 @@ def _check_step(plan: _Plan, spec: StepSpec, out: list, samples: int) -> None:
     if spec.kind == "parallel":
         for child in spec.children:
             _check_step(plan, child, out, samples)
+        _check_parallel_deploys(plan, spec, v)
         return
     if spec.kind == "attach_anchor":
         for name in p["wires"]:
             plan.attached[name] = plan.mission.wire(name)
     elif spec.kind == "deploy_anchor":  # a drone ties it at its expected anchor
+        _check_deploy(plan, spec, v)
         plan.attached[p["wire"]] = plan.mission.wire(p["wire"])
     elif spec.kind == "release_anchor":
         plan.attached.pop(p["wire"], None)
@@ -280,3 +282,77 @@ def _check_move(plan: _Plan, spec: StepSpec, v: StepVerdict, samples: int) -> No
                     f"{plan.dist.moment} N m (limited by {limiting or 'the bounds'})"
                 )
     v.worst_margin = float(worst)
+
+
+#: half the span of a small drone (Tello EDU: ~0.1 m) plus a margin [m]
+DRONE_RADIUS = 0.15
+
+
+def _pillar(plan: _Plan, name: str):
+    return next(p for p in plan.mission.environment.pillars if p.name == name)
+
+
+def _rect_distance(a, b) -> float:
+    """Distance between two pillars' rectangular sections (axis-aligned) [m]."""
+    d = np.abs(np.asarray(a.position, float) - np.asarray(b.position, float))
+    gap = d - 0.5 * (np.asarray(a.size, float) + np.asarray(b.size, float))
+    return float(np.linalg.norm(np.maximum(gap, 0.0)))
+
+
+def _check_deploy(plan: _Plan, spec: StepSpec, v: StepVerdict) -> None:
+    """A wrap: anchoring height on the pillar, sweep clear of other pillars, and the
+    wire (straight run + the part wound round the pillar) within the drum."""
+    p = spec.params
+    pillar = _pillar(plan, p["pillar"])
+    if not pillar.z_bottom + 0.1 <= p["height"] <= pillar.z_top - 0.1:
+        v.fail(
+            f"anchoring height {p['height']} m is not on pillar {pillar.name} "
+            f"(z {pillar.z_bottom}..{pillar.z_top} m, 0.1 m margin)"
+        )
+    for other in plan.mission.environment.pillars:
+        if other.name == pillar.name:
+            continue
+        gap = _rect_distance(pillar, other)
+        if gap < p["clearance"] + DRONE_RADIUS:
+            v.fail(
+                f"the wrap round {pillar.name} at {p['clearance']} m clearance passes "
+                f"{gap:.2f} m from pillar {other.name} (needs "
+                f"{p['clearance'] + DRONE_RADIUS:.2f} m for the drone)"
+            )
+    if plan.pose is not None:
+        wire = plan.mission.wire(p["wire"])
+        T = plan.pose.transform
+        exit_w = T[:3, :3] @ plan.robot.exit_points_in_body[wire.winch] + T[:3, 3]
+        straight = float(np.linalg.norm(np.asarray(wire.anchor_position) - exit_w))
+        perimeter = 2.0 * float(np.sum(pillar.size))
+        wound = perimeter * (p["turns"] + (p["crossing"] or 0.0) / (2 * np.pi))
+        need = straight + wound
+        v.notes.append(
+            f"wire {wire.name}: {straight:.2f} m to the pillar + {wound:.2f} m "
+            f"wound = {need:.2f} m of {plan.robot.winch.wire_capacity} m"
+        )
+        if need > plan.robot.winch.wire_capacity:
+            v.fail(
+                f"wire {wire.name} needs {need:.2f} m ({straight:.2f} m to {pillar.name} "
+                f"+ {wound:.2f} m wound round it), more than the "
+                f"{plan.robot.winch.wire_capacity} m on its drum"
+            )
+
+
+def _check_parallel_deploys(plan: _Plan, spec: StepSpec, v: StepVerdict) -> None:
+    """Drones wrapping at the same time must not share a pillar or meet between two."""
+    deploys = [c for c in spec.children if c.kind == "deploy_anchor"]
+    for i, a in enumerate(deploys):
+        for b in deploys[:i]:
+            pa, pb = a.params, b.params
+            if pa["pillar"] == pb["pillar"]:
+                v.fail(f"{a.name} and {b.name} wrap the same pillar {pa['pillar']} at once")
+                continue
+            gap = _rect_distance(_pillar(plan, pa["pillar"]), _pillar(plan, pb["pillar"]))
+            need = pa["clearance"] + pb["clearance"] + 2 * DRONE_RADIUS
+            if gap < need:
+                v.fail(
+                    f"{a.name} and {b.name} fly {pa['clearance']} m and {pb['clearance']} m "
+                    f"round pillars {gap:.2f} m apart: their paths can meet (need "
+                    f"{need:.2f} m)"
+                )

@@ -101,3 +101,32 @@ def test_wire_through_a_pillar_fails_and_through_a_platform_top_warns(tmp_path):
         n for s in check_mission(load_mission(MISSIONS / "frame_8wire.yaml")).steps for n in s.notes
     ]
     assert any("top of platform platform" in n for n in notes)
+
+
+FLYING = (MISSIONS / "flying_anchors.yaml").read_text()
+
+
+def test_flying_anchor_wraps_are_checked(tmp_path):
+    assert check_mission(load_mission(MISSIONS / "flying_anchors.yaml")).flyable
+    # pillars 0.5 m apart between faces: two drones at 0.4 m clearance would meet
+    close = FLYING.replace("position: [0.0, -1.4]", "position: [0.0, 0.2]")
+    p = tmp_path / "close.yaml"
+    p.write_text(close)
+    report = check_mission(load_mission(p))
+    msgs = [m for s in report.steps for m in s.problems]
+    assert any("their paths can meet" in m for m in msgs), msgs
+    assert any("passes 0.00 m from pillar" in m or "from pillar pillar_" in m for m in msgs)
+    notes = [
+        n
+        for s in check_mission(load_mission(MISSIONS / "flying_anchors.yaml")).steps
+        for n in s.notes
+    ]
+    assert any("m wound =" in n for n in notes)  # drum budget incl. the wound part
+
+
+def test_wound_wire_counts_against_the_drum(tmp_path):
+    far = FLYING.replace("position: [0.0, 1.4]", "position: [0.0, 3.6]")
+    p = tmp_path / "far.yaml"
+    p.write_text(far)
+    msgs = [m for s in check_mission(load_mission(p)).steps for m in s.problems]
+    assert any("wound round it), more than the 5.3 m on its drum" in m for m in msgs), msgs
