@@ -69,6 +69,7 @@ class SafetyLimits:
             held for ``tracking_time`` [s] under pose control, is a fault.
         current_shortfall, current_time: a winch whose measured current stays more
             than max(shortfall [A], 30 %) below its command for ``current_time`` [s].
+        clamp_time: a commanded current held at the driver limit this long [s].
     """
 
     residual_force: float = 2.0
@@ -80,6 +81,7 @@ class SafetyLimits:
     tracking_time: float = 1.0
     current_shortfall: float = 0.3
     current_time: float = 0.25
+    clamp_time: float = 0.5
 
 
 class Executor:
@@ -335,7 +337,11 @@ class Executor:
         if self._ticks_since_wire_check < self._wire_check_every:
             return None
         self._ticks_since_wire_check = 0
-        fault = self._check_tracking(now) or self._check_currents(previous, now)
+        fault = (
+            self._check_tracking(now)
+            or self._check_currents(previous, now)
+            or self._check_clamp(cmd, now)
+        )
         if fault is None and ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
             fault = self._check_wire_lengths(state)
         return fault
@@ -372,6 +378,21 @@ class Executor:
                 f"{np.degrees(lim.tracking_angle):.0f} deg): model mismatch or a mechanical fault",
                 position_error=err,
                 angle_error=ang,
+            )
+        return None
+
+    def _check_clamp(self, cmd: WinchCommand, now: float) -> Fault | None:
+        """The controller asking for more current than the driver limit for too long:
+        the wires are asked for more tension than the winches can give."""
+        out = cmd.info.get("control")
+        clamped = out is not None and out.clamped is not None and bool(np.any(out.clamped))
+        if self._persisting("clamp", clamped, now, self.limits.clamp_time):
+            names = [self.ctx.layout.names[i] for i in np.flatnonzero(out.clamped)]
+            return self.ctx.fault(
+                "current_clamped",
+                "controller",
+                f"motor current clamped to the driver limit for {self.limits.clamp_time} s on "
+                f"wires {', '.join(names)}: tension demand beyond the winches",
             )
         return None
 

@@ -28,7 +28,8 @@ CASES = [
 def hover_mission(tmp_path_factory):
     text = (ROOT / "missions" / "frame_8wire.yaml").read_text()
     text = text.split("  - move:\n      name: over_the_box")[0].replace(
-        "name: frame_8wire", "name: frame_hover")
+        "name: frame_8wire", "name: frame_hover"
+    )
     path = tmp_path_factory.mktemp("faults") / "frame_hover.yaml"
     path.write_text(text + "  - hold: {name: hover, duration: 6.0}\n")
     return path
@@ -43,8 +44,10 @@ def test_fault_is_survived_safely(hover_mission, tmp_path, kind, inject, expecte
     assert not reader.truncated
     faults = [(t, m) for t, m in reader.read_topic("/mission/fault")]
     first = next((t, m) for t, m in faults if m["kind"] != "safe_stop")
-    print(f"{kind}: detected as {first[1]['kind']} after {first[0] - T_FAULT:.3f} s: "
-          f"{first[1]['message']}")
+    print(
+        f"{kind}: detected as {first[1]['kind']} after {first[0] - T_FAULT:.3f} s: "
+        f"{first[1]['message']}"
+    )
     assert first[1]["kind"] == expected
     assert 0.0 <= first[0] - T_FAULT <= bound
     assert any(m["kind"] == "safe_stop" for _, m in faults)
@@ -57,3 +60,30 @@ def test_fault_is_survived_safely(hover_mission, tmp_path, kind, inject, expecte
     _, truth = reader.read_topic("/sim/truth")[-1]
     assert np.linalg.norm(truth["linear_velocity"]) < 0.5
     assert truth["position"][2] > 0.0  # still in the frame, nothing fell through the floor
+
+
+def test_current_held_at_the_driver_limit_stops_the_run(hover_mission, tmp_path):
+    """Drivers too weak for the lift (0.3 A, about 20 N of stall tension): the
+    controller's currents sit on the clamp, the run stops safely within 0.5 s of it."""
+    robot = (ROOT / "cubix_mission" / "data" / "cubix.yaml").read_text()
+    assert "  current_limit: 3.0 " in robot
+    (tmp_path / "weak.yaml").write_text(
+        robot.replace("  current_limit: 3.0 ", "  current_limit: 0.3 ")
+    )
+    mission = tmp_path / "weak_lift.yaml"
+    mission.write_text(hover_mission.read_text().replace("robot: cubix", "robot: weak.yaml"))
+    log = tmp_path / "weak.mcap"
+    assert main(["run", str(mission), "--log", str(log), "--quiet"]) == 1
+    reader = LogReader(log)
+    faults = [m for _, m in reader.read_topic("/mission/fault")]
+    assert faults[0]["kind"] == "current_clamped"
+    assert any(f["kind"] == "safe_stop" for f in faults)
+    fault_t = next(t for t, m in reader.read_topic("/mission/fault"))
+    onset = None  # start of the clamped stretch that ended in the fault (100 Hz log)
+    for t, m in reader.read_topic("/cubix/current"):
+        if t > fault_t:
+            break
+        onset = (onset if onset is not None else t) if any(m["clamped"]) else None
+    assert onset is not None and fault_t - onset <= 0.5 + 0.02
+    _, last = reader.read_topic("/cubix/current")[-1]
+    assert set(last["modes"]) == {"brake"}
