@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from cubix_mission.errors import ConfigError, MissionError
+from cubix_mission.errors import MissionError
 
 __all__ = ["Problem", "ProblemList", "YamlDocument", "load_yaml", "Reader", "format_path"]
 
@@ -351,8 +351,3 @@ def _kind(value: Any) -> str:
     return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean"}.get(
         type(value), type(value).__name__
     )
-
-
-def config_problems_to_error(problems: ProblemList) -> None:
-    """Raise :class:`ConfigError` for robot-description problems."""
-    problems.raise_if_any(ConfigError)

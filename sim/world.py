@@ -559,6 +559,13 @@ class SimWorld:
         (:meth:`sim.fleet.DroneFleet.create_link` options)."""
         return self.fleet.create_link(name, **options)
 
+    def serve_drone_link(self, config: Any, drone: Any) -> Any:
+        """A MAVLink / Tello link to ``drone`` served on loopback by a simulated endpoint
+        (:func:`sim.served_links.serve_link`); the world keeps stepping the drone."""
+        from sim.served_links import serve_link
+
+        return serve_link(config, drone, step_physics=False)
+
     def inject_drone_fault(self, fault: Any, t: float) -> None:
         """Start a drone fault (``drone_link_loss``, ``tag_occlusion``), see :mod:`sim.fleet`."""
         self.fleet.inject_fault(fault, t)

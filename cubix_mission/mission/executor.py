@@ -31,11 +31,9 @@ from cubix_mission.mission.telemetry import Telemetry
 from cubix_mission.spatial import log_so3
 from cubix_mission.tension import TensionStatus
 
-__all__ = ["RunOutcome", "RunResult", "Executor"]
+__all__ = ["RunOutcome", "RunResult", "SafetyLimits", "Executor"]
 
 log = logging.getLogger(__name__)
-
-_MODE_NAMES = {int(m): m.name.lower() for m in WinchMode}
 
 
 class RunOutcome(enum.Enum):
@@ -488,6 +486,3 @@ class Executor:
         log.info("step %s %s %s", spec.name, status, message)
         if self.telemetry is not None:
             self.telemetry.step_event(self.ctx.clock.now(), spec, status, message, attempt)
-
-
-__all__ += ["SafetyLimits"]

@@ -16,7 +16,8 @@ MAVLink ``url``.
 (:func:`cubix_mission.mission.drones.register_link_type`):
 
 - on hardware (``world`` None) it builds the protocol link
-  (:func:`drone.factory.link_from_config`) and, when ``video_url`` is given, a
+  (:func:`drone.factory.link_from_config`; for a simulated drone the world's
+  ``serve_drone_link``) and, when ``video_url`` is given, a
   :class:`drone.camera_link.CaptureFrameSource` for its frames;
 - with the simulator (a world with drones) it puts the drone in the world like
   the ``sim`` type, starts the simulated endpoint (:mod:`sim.mavlink_vehicle`,
@@ -147,7 +148,15 @@ def create_protocol_link(spec, mission, world):
         link = link_from_config({"type": spec.link, **params})
         frames = None if video_url is None else CaptureFrameSource(video_url, _intrinsics(spec))
         return CameraLink(link, frames)
-    needed = ("add_drone", "create_drone_link", "carry_wire", "drones", "fleet", "now")
+    needed = (
+        "add_drone",
+        "create_drone_link",
+        "carry_wire",
+        "drones",
+        "fleet",
+        "now",
+        "serve_drone_link",
+    )
     if not all(hasattr(world, n) for n in needed):
         raise ConfigError(
             f"drone {spec.name}: link type {spec.link!r} without a real drone needs the "
@@ -172,6 +181,6 @@ def create_protocol_link(spec, mission, world):
         params.pop(k, None)  # served on loopback by the endpoint; frames from the renderer
     if spec.link == "mavlink":
         params.setdefault("takeoff_height", drone.config.hover_height)
-    served = link_from_config({"type": spec.link, **params}, sim_drone=drone, step_physics=False)
+    served = world.serve_drone_link({"type": spec.link, **params}, drone)
     world.fleet.endpoints[spec.name] = served.endpoint
     return CameraLink(served, frames, clock=world.now, dead_reckon=spec.link == "tello")

@@ -25,7 +25,7 @@ from cubix_mission.scene import (
     scene_update,
     static_scene,
 )
-from cubix_mission.spatial import quat_xyzw_from_matrix, rpy_from_matrix
+from cubix_mission.spatial import matrix_from_quat_xyzw, quat_xyzw_from_matrix, rpy_from_matrix
 
 __all__ = ["Telemetry", "truth_message"]
 
@@ -293,8 +293,6 @@ class Telemetry:
         truth = self.last_truth
         robot = ctx.robot
         if truth is not None:
-            from cubix_mission.spatial import matrix_from_quat_xyzw
-
             T = np.eye(4)
             T[:3, :3] = matrix_from_quat_xyzw(truth["quat_xyzw"])
             T[:3, 3] = truth["position"]
@@ -324,8 +322,6 @@ class Telemetry:
             )
         payloads = {}
         if truth is not None:
-            from cubix_mission.spatial import matrix_from_quat_xyzw
-
             for p in truth.get("payloads", []):
                 P = np.eye(4)
                 P[:3, :3] = matrix_from_quat_xyzw(p["quat_xyzw"])

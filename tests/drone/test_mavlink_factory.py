@@ -11,6 +11,7 @@ from drone.link import DroneLink
 from drone.mavlink import MavlinkLink
 from drone.tello import TelloLink
 from sim.drone_dynamics import VelocityDrone
+from sim.served_links import serve_link
 
 
 def test_real_links_from_config(tmp_path):
@@ -45,7 +46,7 @@ def test_bad_config(config, match):
 @pytest.mark.parametrize("kind", ["mavlink", "tello"])
 def test_served_by_simulated_endpoint(kind):
     drone = VelocityDrone(seed=1)
-    link = link_from_config({"type": kind}, sim_drone=drone)
+    link = serve_link({"type": kind}, drone)
     assert isinstance(link, DroneLink)
     try:
         link.connect()
