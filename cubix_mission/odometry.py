@@ -10,9 +10,11 @@ world, origin where tracking started) and the velocity of its origin in
 when the robot starts at the world origin, or measured at start-up).
 
 - :func:`body_from_camera`: the rigid-body transformation of one sample.
-- :class:`OdometryFilter`: a constant-velocity Kalman filter (filterpy) on the
-  body pose; it smooths the ~200 Hz samples and predicts to the query time
-  (latency compensation).
+- :class:`OdometryFilter`: a constant-velocity Kalman filter on the body pose;
+  it smooths the ~200 Hz samples and predicts to the query time (latency
+  compensation). Its numerics are the compiled kernels of
+  :mod:`cubix_mission.odometry_kernels` (arrays only, callable from a batched
+  njit loop; layouts and signatures there); filterpy is the tests' reference.
 - :class:`OdometryMonitor`: staleness, loss and jump detection for the executor.
 
 Timestamps of samples and the ``now`` of queries must be on the same clock [s].
@@ -26,12 +28,23 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 from numpy.typing import ArrayLike, NDArray
 
 from cubix_mission.errors import CubixError
+from cubix_mission.odometry_kernels import (
+    BODY_SIZE,
+    SAMPLE_SIZE,
+    UPDATE_FUSED,
+    UPDATE_INITIALISED,
+    UPDATE_REJECTED,
+    UPDATE_RESET,
+    compute_body_from_camera,
+    filter_params,
+    new_filter_state,
+    odometry_filter_estimate,
+    odometry_filter_update,
+)
 from cubix_mission.spatial import (
-    exp_so3,
     invert_transform,
     log_so3,
     matrix_from_quat_xyzw,
@@ -45,6 +58,8 @@ __all__ = [
     "OdometryStatus",
     "body_from_camera",
     "OdometryFilter",
+    "FilterUpdate",
+    "sample_array",
     "OdometryMonitor",
     "OdometryError",
 ]
@@ -149,22 +164,10 @@ def body_from_camera(
         if transform_odom_to_world is None
         else _transform("transform_odom_to_world", transform_odom_to_world)
     )
-    return _body_from_camera(sample, invert_transform(T_cb), T_ow)
-
-
-def _body_from_camera(
-    sample: OdometrySample, transform_body_to_camera: Array, T_ow: Array
-) -> tuple[Array, Array, Array]:
-    """:func:`body_from_camera` on validated transforms (the filter's fast path)."""
-    transform_camera_to_world = T_ow @ sample.transform_camera_to_odom
-    transform_body_to_world = transform_camera_to_world @ transform_body_to_camera
-    R_ow = T_ow[:3, :3]
-    angular_velocity_in_world = R_ow @ sample.angular_velocity_in_odom
-    lever_in_world = transform_body_to_world[:3, 3] - transform_camera_to_world[:3, 3]
-    linear_velocity_in_world = R_ow @ sample.linear_velocity_in_odom + np.cross(
-        angular_velocity_in_world, lever_in_world
-    )
-    return transform_body_to_world, linear_velocity_in_world, angular_velocity_in_world
+    params = filter_params(invert_transform(T_cb), T_ow, (1.0,) * 6, True, 1.0, 1.0, 1.0, 1.0)
+    body = np.empty(BODY_SIZE)
+    compute_body_from_camera(sample_array(sample), params, body)
+    return transform_from(body[3:12].reshape(3, 3), body[0:3]), body[12:15], body[15:18]
 
 
 @dataclass
@@ -213,33 +216,34 @@ def _positive(name: str, value: float) -> float:
     return float(value)
 
 
-def _constant_velocity_model(dt: float, spectral_density: float) -> tuple[Array, Array]:
-    """``F`` and ``Q`` of ``[x; xdot]`` (3 axes) driven by white acceleration noise.
+class FilterUpdate(enum.IntEnum):
+    """What :meth:`OdometryFilter.update` did with a sample (the kernels' return codes)."""
 
-    .. math:: F = \\begin{bmatrix} I & dt I \\\\ 0 & I \\end{bmatrix}, \\quad
-              Q = q \\begin{bmatrix} dt^3/3 I & dt^2/2 I \\\\ dt^2/2 I & dt I \\end{bmatrix}
-    """
-    F = _EYE6 + dt * _UPPER
-    Q = (spectral_density * dt**3 / 3.0) * _UPPER_LEFT
-    Q += (spectral_density * dt**2 / 2.0) * _OFF_DIAGONAL
-    Q += (spectral_density * dt) * _LOWER_RIGHT
-    return F, Q
+    REJECTED = UPDATE_REJECTED  #: confidence 0, or a timestamp not after the last one
+    FUSED = UPDATE_FUSED  #: predicted and corrected
+    INITIALISED = UPDATE_INITIALISED  #: first sample, or after a gap above ``reset_gap``
+    RESET = UPDATE_RESET  #: innovation above ``reset_distance`` / ``reset_angle``
 
 
-# Block patterns of the constant-velocity model: I in one 3x3 block, zeros elsewhere.
-_EYE6 = np.eye(6)
-_UPPER = np.eye(6, k=3)
-_UPPER_LEFT = np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
-_LOWER_RIGHT = np.diag([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
-_OFF_DIAGONAL = np.eye(6, k=3) + np.eye(6, k=-3)
+def sample_array(sample: OdometrySample, out: Array | None = None) -> Array:
+    """``sample`` in the kernels' flat layout (:mod:`cubix_mission.odometry_kernels`)."""
+    s = np.empty(SAMPLE_SIZE) if out is None else out
+    T = sample.transform_camera_to_odom
+    s[0] = sample.t
+    s[1] = math.nan if sample.confidence is None else sample.confidence
+    s[2:11] = T[:3, :3].ravel()
+    s[11:14] = T[:3, 3]
+    s[14:17] = sample.linear_velocity_in_odom
+    s[17:20] = sample.angular_velocity_in_odom
+    return s
 
 
 class OdometryFilter:
     """Constant-velocity Kalman filter of the body pose from tracking-camera samples.
 
     Each sample is first mapped to the body (:func:`body_from_camera`). Two
-    filterpy ``KalmanFilter`` blocks with the same constant-velocity model
-    (white acceleration noise of spectral density ``q = sigma_a^2``) then run:
+    Kalman filters with the same constant-velocity model (white acceleration
+    noise of spectral density ``q = sigma_a^2``) then run:
 
     - translation: state ``[p; v]`` in world, measured ``[p; v]`` (or ``p``
       only with ``fuse_velocity=False``);
@@ -249,6 +253,12 @@ class OdometryFilter:
       After each update ``d`` is folded into ``R_ref`` and reset to zero, so
       ``d`` stays a few milliradians and the linear model holds for any
       orientation (no Euler angles, no wrap-around).
+
+    The numerics are the compiled kernels of :mod:`cubix_mission.odometry_kernels`
+    (three closed-form axes per block, equal to filterpy's ``KalmanFilter`` on
+    the 6-state blocks to ~1e-12, which the tests check); the whole filter lives
+    in the arrays :attr:`state` and :attr:`params`, which a compiled loop may
+    advance directly.
 
     Robustness: samples with confidence 0 or a timestamp not after the last one
     are rejected (:attr:`rejected_count`); a gap above ``reset_gap`` or an
@@ -311,77 +321,74 @@ class OdometryFilter:
         self.reset_distance = _positive("reset_distance", reset_distance)
         self.reset_angle = _positive("reset_angle", reset_angle)
         self.reset_gap = _positive("reset_gap", reset_gap)
-        self.rejected_count = 0
-        self.reset_count = 0
-        self._t: float | None = None
-        self._translation: KalmanFilter | None = None
-        self._rotation: KalmanFilter | None = None
-        self._rotation_ref = np.eye(3)
+        #: constant configuration in the kernels' layout (read-only by convention)
+        self.params = filter_params(
+            invert_transform(self.transform_camera_to_body),
+            self.transform_odom_to_world,
+            (
+                self.position_noise,
+                self.orientation_noise,
+                self.linear_velocity_noise,
+                self.angular_velocity_noise,
+                self.acceleration_noise,
+                self.angular_acceleration_noise,
+            ),
+            self.fuse_velocity,
+            self.max_prediction,
+            self.reset_distance,
+            self.reset_angle,
+            self.reset_gap,
+        )
+        #: the filter state in the kernels' layout (module odometry_kernels)
+        self.state = new_filter_state()
+        self._sample = np.empty(SAMPLE_SIZE)
+        self._body = np.empty(BODY_SIZE)
 
     @property
     def initialized(self) -> bool:
         """True once a sample has been fused."""
-        return self._t is not None
+        return not math.isnan(self.state[0])
 
     @property
     def last_sample_time(self) -> float | None:
-        return self._t
+        t = float(self.state[0])
+        return None if math.isnan(t) else t
+
+    @property
+    def rejected_count(self) -> int:
+        """Samples rejected so far (confidence 0, or not after the last one)."""
+        return int(self.state[28])
+
+    @property
+    def reset_count(self) -> int:
+        """Re-initialisations on an innovation jump so far."""
+        return int(self.state[29])
 
     def reset(self) -> None:
-        """Forget the state; the next sample initialises the filter."""
-        self._t, self._translation, self._rotation = None, None, None
-
-    def _block(self, value_noise: float, rate_noise: float) -> KalmanFilter:
-        dim_z = 6 if self.fuse_velocity else 3
-        kf = KalmanFilter(dim_x=6, dim_z=dim_z)
-        kf.H = np.eye(6)[:dim_z]
-        kf.R = np.diag([value_noise**2] * 3 + [rate_noise**2] * 3)[:dim_z, :dim_z]
-        # Without a velocity measurement the first rate is unknown: 1 m/s (rad/s) std.
-        kf.P = np.diag([value_noise**2] * 3 + [rate_noise**2 if self.fuse_velocity else 1.0] * 3)
-        return kf
-
-    def _initialise(self, t: float, p: Array, R: Array, v: Array, w: Array) -> None:
-        self._translation = self._block(self.position_noise, self.linear_velocity_noise)
-        self._rotation = self._block(self.orientation_noise, self.angular_velocity_noise)
-        rates = self.fuse_velocity
-        self._translation.x = np.concatenate([p, v if rates else np.zeros(3)])
-        self._rotation.x = np.concatenate([np.zeros(3), w if rates else np.zeros(3)])
-        self._rotation_ref = R.copy()
-        self._t = t
+        """Forget the state; the next sample initialises the filter (counts are kept)."""
+        self.state[0] = math.nan
 
     def update(self, sample: OdometrySample) -> bool:
         """Fuse one sample; return False if it was rejected (see class docstring)."""
-        if sample.confidence == 0.0 or (self._t is not None and sample.t <= self._t):
-            self.rejected_count += 1
-            return False
-        T, v, w = _body_from_camera(
-            sample, invert_transform(self.transform_camera_to_body), self.transform_odom_to_world
+        return self.update_from_array(sample_array(sample, self._sample)) is not (
+            FilterUpdate.REJECTED
         )
-        p, R = T[:3, 3], T[:3, :3]
-        if self._t is None or sample.t - self._t > self.reset_gap:
-            self._initialise(sample.t, p, R, v, w)
-            return True
-        dt = sample.t - self._t
-        kf_p, kf_r = self._translation, self._rotation
-        F, Q = _constant_velocity_model(dt, self.acceleration_noise**2)
-        kf_p.predict(F=F, Q=Q)
-        F, Q = _constant_velocity_model(dt, self.angular_acceleration_noise**2)
-        kf_r.predict(F=F, Q=Q)
-        d = log_so3(R @ self._rotation_ref.T)
-        jump = float(np.linalg.norm(p - kf_p.x[:3]))
-        turn = float(np.linalg.norm(d - kf_r.x[:3]))
-        if jump > self.reset_distance or turn > self.reset_angle:
-            logger.info("odometry jump of %.3f m / %.3f rad at t=%.3f: reset", jump, turn, sample.t)
-            self.reset_count += 1
-            self._initialise(sample.t, p, R, v, w)
-            return True
-        n = 6 if self.fuse_velocity else 3
-        kf_p.update(np.concatenate([p, v])[:n])
-        kf_r.update(np.concatenate([d, w])[:n])
-        self._rotation_ref = exp_so3(kf_r.x[:3]) @ self._rotation_ref
-        kf_r.x[:3] = 0.0
-        self._t = sample.t
-        return True
+
+    def update_from_array(self, sample: Array) -> FilterUpdate:
+        """Fuse one sample given in the kernels' ``sample`` layout (no validation)."""
+        outcome = FilterUpdate(odometry_filter_update(self.state, self.params, sample))
+        if outcome is FilterUpdate.RESET:
+            logger.info("odometry jump at t=%.3f: reset", sample[0])
+        return outcome
+
+    def estimate_into(self, t: float, body: Array) -> None:
+        """Write the estimate at ``t`` [s] into ``body`` (the kernels' ``body`` layout).
+
+        Raises:
+            OdometryError: no sample has been fused yet.
+        """
+        if not odometry_filter_estimate(self.state, self.params, t, body):
+            raise OdometryError("no odometry sample fused yet: check OdometryFilter.initialized")
 
     def estimate(self, t: float | None = None) -> OdometryEstimate:
         """The body state predicted to time ``t`` [s] (default: the last sample time).
@@ -392,18 +399,15 @@ class OdometryFilter:
         Raises:
             OdometryError: no sample has been fused yet.
         """
-        if self._t is None:
-            raise OdometryError("no odometry sample fused yet: check OdometryFilter.initialized")
-        t = self._t if t is None else float(t)
-        h = min(max(t - self._t, 0.0), self.max_prediction)
-        xp, xr = self._translation.x, self._rotation.x
-        R = exp_so3(xr[:3] + h * xr[3:]) @ self._rotation_ref
+        t = float(self.state[0]) if t is None else float(t)
+        b = self._body
+        self.estimate_into(t, b)
         return OdometryEstimate(
             t=t,
-            transform_body_to_world=transform_from(R, xp[:3] + h * xp[3:]),
-            linear_velocity_in_world=xp[3:].copy(),
-            angular_velocity_in_world=xr[3:].copy(),
-            age=max(t - self._t, 0.0),
+            transform_body_to_world=transform_from(b[3:12].reshape(3, 3), b[0:3]),
+            linear_velocity_in_world=b[12:15].copy(),
+            angular_velocity_in_world=b[15:18].copy(),
+            age=float(b[22]),
         )
 
 
