@@ -6,6 +6,16 @@ Randomness: every sensor draws from its own generator,
 ``k``-th child of ``default_rng(seed)``. Adding a sensor with a new ``k`` leaves
 the other streams unchanged; the same seed gives bit-identical readings.
 
+The normals are pre-drawn in blocks (:class:`NoiseBlock`) and consumed in
+order, so a stream is the sequence of ``rng.standard_normal()`` draws whatever
+the block size or the refill times. Stream order:
+
+- odometry: 16 per :meth:`Odometry.sample` call, enabled or not: ``[0:3]``
+  position-drift step, ``[3]`` yaw-drift step, ``[4:7]`` rotation noise,
+  ``[7:10]`` position noise, ``[10:13]`` linear-velocity noise, ``[13:16]``
+  angular-velocity noise;
+- current: ``m`` per :meth:`CurrentSensor.measure` call, one per winch in order.
+
 Odometry (an Intel RealSense T265-like V-SLAM camera, paper Sec. III-A) samples
 the CAMERA frame (``Robot.transform_camera_to_body``) at ``rate_hz`` and reports
 it in its odometry frame, which is the camera's pose at start-up, after
@@ -27,40 +37,104 @@ and 0.01 deg/sqrt(s) (about 2 mm and 0.1 deg after 100 s), latency 5 ms.
 Encoders: one per motor, ``counts_per_rev`` (4096) per motor revolution, so a
 count is ``2 pi r / (G 4096)`` = 0.23 um of wire; the paid-out length is
 reported quantised and its rate as the count difference over one step.
+
+Compiled kernels (``@njit(cache=True)``, arrays and scalars only, callable from
+a batched njit loop; the classes below are their Python shells). Samples use
+the layout of :mod:`cubix_mission.odometry_kernels` (``SAMPLE_SIZE`` = 20).
+
+- ``odometry_sample(t, R, p, v, omega, delayed, enabled, params, state, noise,
+  cursor, queue_times, queue_samples, queue_index) -> None``: one camera
+  measurement of the body state ``R`` (3, 3), ``p``, ``v``, ``omega`` (3,)
+  (world), pushed on the latency queue. ``params`` (:data:`ODOMETRY_PARAMS_SIZE`
+  = 31): ``[0]`` latency [s], ``[1]`` position_noise, ``[2]`` rotation_noise,
+  ``[3]`` linear_velocity_noise, ``[4]`` angular_velocity_noise, ``[5]``
+  position_drift, ``[6]`` yaw_drift, ``[7:16]`` R camera->body (row-major),
+  ``[16:19]`` camera in body [m], ``[19:28]`` R world->odom, ``[28:31]`` odom
+  origin in world [m]. ``state`` (:data:`ODOMETRY_STATE_SIZE` = 5): ``[0:3]``
+  drift position [m], ``[3]`` drift yaw [rad], ``[4]`` time of the last call
+  (NaN before the first). ``noise`` (n,) pre-drawn normals, ``cursor`` (1,)
+  int64 index of the next unused one (the caller guarantees 16 left).
+  The queue is a ring: ``queue_times`` (C,) availability times,
+  ``queue_samples`` (C, 20), ``queue_index`` (3,) int64 ``[head, count,
+  delivered]``; when full, the oldest pending sample is dropped (capacity is
+  sized from latency x rate, so only a caller that never reads loses samples).
+- ``odometry_deliver(now, queue_times, queue_samples, queue_index, latest) -> int``:
+  pop the samples available at ``now``, copy the newest into ``latest`` (20,);
+  returns how many were popped and adds it to ``queue_index[2]``.
+- ``encoder_measure(L0, L0_previous, dt, resolution, lengths, rates) -> None``.
+- ``current_measure(currents, sigma, noise, cursor, out) -> None``: consumes
+  ``len(currents)`` normals.
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from cubix_mission.odometry import OdometrySample
+from cubix_mission.odometry_kernels import SAMPLE_SIZE, exp_so3_into
 from cubix_mission.robot import WinchParams
-from sim.body import cross3, rotate_by_world_rotation_vector
 
 __all__ = [
     "STREAM_ODOMETRY",
     "STREAM_CURRENT",
+    "ODOMETRY_PARAMS_SIZE",
+    "ODOMETRY_STATE_SIZE",
     "sensor_rng",
+    "NoiseBlock",
     "OdometryConfig",
     "Odometry",
     "Encoders",
     "CurrentSensor",
+    "odometry_sample",
+    "odometry_deliver",
+    "encoder_measure",
+    "current_measure",
 ]
 
 Array = NDArray[np.float64]
 
 STREAM_ODOMETRY = 0  #: child stream index of the odometry noise
 STREAM_CURRENT = 1  #: child stream index of the current-sensor noise
+ODOMETRY_PARAMS_SIZE = 31
+ODOMETRY_STATE_SIZE = 5
+NOISE_PER_SAMPLE = 16  #: normals one odometry sample consumes
 
 
 def sensor_rng(seed: int, stream: int) -> np.random.Generator:
     """The generator of sensor ``stream`` for a run seed (module docstring)."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(stream,)))
+
+
+class NoiseBlock:
+    """Standard normals pre-drawn from a generator in blocks, consumed in order.
+
+    The consumed sequence is the generator's ``standard_normal()`` stream, so
+    the readings do not depend on the block size. The block owns the generator:
+    nothing else may draw from it.
+
+    Attributes:
+        values: the current block (a new array after a refill).
+        cursor: (1,) int64 index of the next unused value in :attr:`values`.
+    """
+
+    def __init__(self, rng: np.random.Generator, size: int = 4096) -> None:
+        self.rng = rng
+        self.size = int(size)
+        self.values = np.empty(0)
+        self.cursor = np.zeros(1, dtype=np.int64)
+
+    def reserve(self, n: int) -> None:
+        """Make sure ``n`` unused values follow the cursor (drawing a block if needed)."""
+        c = int(self.cursor[0])
+        if self.values.shape[0] - c < n:
+            fresh = self.rng.standard_normal(max(self.size, n))
+            self.values = np.concatenate((self.values[c:], fresh))
+            self.cursor[0] = 0
 
 
 @dataclass(frozen=True)
@@ -97,6 +171,180 @@ class OdometryConfig:
                               timeout=self.timeout)  # fmt: skip
 
 
+# ------------------------------------------------------------------ kernels
+
+
+@njit(cache=True)
+def _rot_vec(params, offset, x, out):
+    """``out = A x`` with ``A = params[offset:offset+9]`` row-major."""
+    for i in range(3):
+        j = offset + 3 * i
+        out[i] = params[j] * x[0] + params[j + 1] * x[1] + params[j + 2] * x[2]
+
+
+@njit(cache=True)
+def odometry_sample(
+    t: float,
+    R: Array,
+    p: Array,
+    v: Array,
+    omega: Array,
+    delayed: bool,
+    enabled: bool,
+    params: Array,
+    state: Array,
+    noise: Array,
+    cursor: NDArray[np.int64],
+    queue_times: Array,
+    queue_samples: Array,
+    queue_index: NDArray[np.int64],
+) -> None:
+    """One camera measurement pushed on the latency queue (module docstring)."""
+    last = state[4]
+    dt = 0.0 if math.isnan(last) else t - last
+    state[4] = t
+    c = cursor[0]
+    cursor[0] = c + NOISE_PER_SAMPLE
+    if dt > 0.0:
+        root = math.sqrt(dt)
+        for i in range(3):
+            state[i] += params[5] * root * noise[c + i]
+        state[3] += params[6] * root * noise[c + 3]
+    if not enabled:
+        return
+    # camera pose and velocity in odom (noise-free)
+    lever = np.empty(3)  # R p_cam_in_body
+    for i in range(3):
+        lever[i] = R[i, 0] * params[16] + R[i, 1] * params[17] + R[i, 2] * params[18]
+    R_cam_w = np.empty(9)  # R R_cb (camera -> world)
+    for i in range(3):
+        for j in range(3):
+            R_cam_w[3 * i + j] = (
+                R[i, 0] * params[7 + j] + R[i, 1] * params[10 + j] + R[i, 2] * params[13 + j]
+            )
+    x = np.empty(3)
+    p_cam, v_cam, w_cam = np.empty(3), np.empty(3), np.empty(3)
+    for i in range(3):
+        x[i] = p[i] + lever[i] - params[28 + i]
+    _rot_vec(params, 19, x, p_cam)
+    x[0] = v[0] + omega[1] * lever[2] - omega[2] * lever[1]
+    x[1] = v[1] + omega[2] * lever[0] - omega[0] * lever[2]
+    x[2] = v[2] + omega[0] * lever[1] - omega[1] * lever[0]
+    _rot_vec(params, 19, x, v_cam)
+    _rot_vec(params, 19, omega, w_cam)
+    # drift D = (Rz(yaw), p_d) and white noise
+    Rd = np.zeros(9)
+    cy, sy = math.cos(state[3]), math.sin(state[3])
+    Rd[0], Rd[1], Rd[3], Rd[4], Rd[8] = cy, -sy, sy, cy, 1.0
+    A = np.empty(9)  # Rd R_wo R_cam_w: camera -> odom, drifted
+    B = np.empty(9)
+    for i in range(3):
+        for j in range(3):
+            B[3 * i + j] = (
+                params[19 + 3 * i] * R_cam_w[j]
+                + params[20 + 3 * i] * R_cam_w[3 + j]
+                + params[21 + 3 * i] * R_cam_w[6 + j]
+            )
+    for i in range(3):
+        for j in range(3):
+            A[3 * i + j] = Rd[3 * i] * B[j] + Rd[3 * i + 1] * B[3 + j] + Rd[3 * i + 2] * B[6 + j]
+    phi = np.empty(3)
+    for i in range(3):
+        phi[i] = params[2] * noise[c + 4 + i]
+    E = np.empty(9)
+    exp_so3_into(phi, E)
+    Rn = np.empty(9)  # exp([phi]) A, then one Newton step of the polar decomposition
+    for i in range(3):
+        for j in range(3):
+            Rn[3 * i + j] = E[3 * i] * A[j] + E[3 * i + 1] * A[3 + j] + E[3 * i + 2] * A[6 + j]
+    for i in range(3):
+        for j in range(3):
+            B[3 * i + j] = Rn[i] * Rn[j] + Rn[3 + i] * Rn[3 + j] + Rn[6 + i] * Rn[6 + j]
+    for i in range(9):
+        B[i] = (1.5 if i % 4 == 0 else 0.0) - 0.5 * B[i]
+    # push on the ring (drop the oldest pending one when full)
+    capacity = queue_times.shape[0]
+    head, count = queue_index[0], queue_index[1]
+    if count == capacity:
+        head = (head + 1) % capacity
+        count -= 1
+    slot = (head + count) % capacity
+    queue_index[0], queue_index[1] = head, count + 1
+    queue_times[slot] = t + params[0] if delayed else t
+    s = queue_samples[slot]
+    s[0] = t
+    s[1] = math.nan  # confidence unknown
+    for i in range(3):
+        k = 3 * i
+        for j in range(3):
+            s[2 + k + j] = Rn[k] * B[j] + Rn[k + 1] * B[3 + j] + Rn[k + 2] * B[6 + j]
+    for i in range(3):
+        j = 3 * i
+        s[11 + i] = (
+            Rd[j] * p_cam[0] + Rd[j + 1] * p_cam[1] + Rd[j + 2] * p_cam[2]
+            + state[i] + params[1] * noise[c + 7 + i]
+        )  # fmt: skip
+        s[14 + i] = (
+            Rd[j] * v_cam[0] + Rd[j + 1] * v_cam[1] + Rd[j + 2] * v_cam[2]
+            + params[3] * noise[c + 10 + i]
+        )  # fmt: skip
+        s[17 + i] = (
+            Rd[j] * w_cam[0] + Rd[j + 1] * w_cam[1] + Rd[j + 2] * w_cam[2]
+            + params[4] * noise[c + 13 + i]
+        )  # fmt: skip
+
+
+@njit(cache=True)
+def odometry_deliver(
+    now: float,
+    queue_times: Array,
+    queue_samples: Array,
+    queue_index: NDArray[np.int64],
+    latest: Array,
+) -> int:
+    """Pop the samples available at ``now`` [s]; the newest goes to ``latest``."""
+    capacity = queue_times.shape[0]
+    head, count = queue_index[0], queue_index[1]
+    n = 0
+    newest = head
+    while count > 0 and queue_times[head] <= now + 1e-12:
+        newest = head
+        head = (head + 1) % capacity
+        count -= 1
+        n += 1
+    if n > 0:
+        latest[:] = queue_samples[newest]
+        queue_index[0], queue_index[1] = head, count
+        queue_index[2] += n
+    return n
+
+
+@njit(cache=True)
+def encoder_measure(
+    L0: Array, L0_previous: Array, dt: float, resolution: float, lengths: Array, rates: Array
+) -> None:
+    """Quantised lengths ``floor(L0 / r) r`` [m] and count-difference rates [m/s]."""
+    scale = resolution / dt
+    for i in range(L0.shape[0]):
+        counts = math.floor(L0[i] / resolution)
+        lengths[i] = counts * resolution
+        rates[i] = (counts - math.floor(L0_previous[i] / resolution)) * scale
+
+
+@njit(cache=True)
+def current_measure(
+    currents: Array, sigma: float, noise: Array, cursor: NDArray[np.int64], out: Array
+) -> None:
+    """``out = currents + sigma n`` with the next ``len(currents)`` normals [A]."""
+    c = cursor[0]
+    for i in range(currents.shape[0]):
+        out[i] = currents[i] + sigma * noise[c + i]
+    cursor[0] = c + currents.shape[0]
+
+
+# ------------------------------------------------------------------ Python shells
+
+
 class Odometry:
     """200 Hz camera odometry with noise, drift and latency (module docstring).
 
@@ -105,7 +353,7 @@ class Odometry:
         transform_camera_to_body: camera mount.
         transform_odom_to_world: where the odometry frame lies (the camera's
             pose at start-up).
-        rng: this sensor's generator.
+        rng: this sensor's generator (owned from now on: see :class:`NoiseBlock`).
     """
 
     def __init__(
@@ -116,17 +364,45 @@ class Odometry:
         rng: np.random.Generator,
     ) -> None:
         self.config = config
-        self.rotation_camera_to_body = np.asarray(transform_camera_to_body)[:3, :3].copy()
-        self.position_camera_in_body = np.asarray(transform_camera_to_body)[:3, 3].copy()
-        self.rotation_world_to_odom = np.asarray(transform_odom_to_world)[:3, :3].T.copy()
-        self.position_odom_in_world = np.asarray(transform_odom_to_world)[:3, 3].copy()
+        T_cb = np.asarray(transform_camera_to_body, dtype=float)
+        T_ow = np.asarray(transform_odom_to_world, dtype=float)
+        c = config
+        #: constant configuration, kernel layout (module docstring)
+        self.params = np.concatenate(
+            (
+                [c.latency, c.position_noise, c.rotation_noise, c.linear_velocity_noise],
+                [c.angular_velocity_noise, c.position_drift, c.yaw_drift],
+                T_cb[:3, :3].ravel(),
+                T_cb[:3, 3],
+                T_ow[:3, :3].T.ravel(),
+                T_ow[:3, 3],
+            )
+        )
+        #: drift and last sample time, kernel layout (module docstring)
+        self.state = np.zeros(ODOMETRY_STATE_SIZE)
+        self.state[4] = math.nan
         self.rng = rng
+        self.noise = NoiseBlock(rng, 256 * NOISE_PER_SAMPLE)
         self.enabled = True  #: fault hook: False drops samples (tracking lost)
-        self.drift_position = np.zeros(3)
-        self.drift_yaw = 0.0
-        self._queue: deque[tuple[float, tuple]] = deque()
+        capacity = max(4, 2 * math.ceil(c.latency * c.rate_hz) + 4)
+        self.queue_times = np.zeros(capacity)
+        self.queue_samples = np.zeros((capacity, SAMPLE_SIZE))
+        #: ``[head, count, delivered]`` of the latency ring
+        self.queue_index = np.zeros(3, dtype=np.int64)
+        #: newest delivered sample, kernel layout (NaN before the first)
+        self.latest_array = np.full(SAMPLE_SIZE, math.nan)
         self._latest: OdometrySample | None = None
-        self._last_sample_t: float | None = None
+        self._latest_number = 0
+
+    @property
+    def drift_position(self) -> Array:
+        """Current drift of the position [m] (a view of :attr:`state`)."""
+        return self.state[0:3]
+
+    @property
+    def drift_yaw(self) -> float:
+        """Current yaw drift [rad]."""
+        return float(self.state[3])
 
     def sample(
         self, t: float, R: Array, p: Array, v: Array, omega: Array, *, delayed: bool = True
@@ -134,47 +410,38 @@ class Odometry:
         """Measure the camera at body state ``(R, p, v, omega)`` (world) at time ``t``.
 
         ``delayed=False`` makes the sample available at once (the start-up sample:
-        the camera was tracking before the run began).
+        the camera was tracking before the run began). Every call draws its 16
+        normals, so the stream does not depend on :attr:`enabled`.
         """
-        c = self.config
-        dt = 0.0 if self._last_sample_t is None else t - self._last_sample_t
-        self._last_sample_t = t
-        rng = self.rng
-        # Draw every number every time so the stream does not depend on `enabled`.
-        noise = rng.standard_normal(16)
-        if dt > 0.0:
-            self.drift_position += c.position_drift * math.sqrt(dt) * noise[0:3]
-            self.drift_yaw += c.yaw_drift * math.sqrt(dt) * noise[3]
-        if not self.enabled:
-            return
-        lever = R @ self.position_camera_in_body
-        Rwo = self.rotation_world_to_odom
-        R_cam = Rwo @ R @ self.rotation_camera_to_body
-        p_cam = Rwo @ (p + lever - self.position_odom_in_world)
-        v_cam = Rwo @ (v + cross3(omega, lever))
-        w_cam = Rwo @ omega
-        cy, sy = math.cos(self.drift_yaw), math.sin(self.drift_yaw)
-        Rd = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-        T = np.eye(4)
-        T[:3, :3] = rotate_by_world_rotation_vector(Rd @ R_cam, c.rotation_noise * noise[4:7])
-        T[:3, 3] = Rd @ p_cam + self.drift_position + c.position_noise * noise[7:10]
-        raw = (
-            t,
-            T,
-            Rd @ v_cam + c.linear_velocity_noise * noise[10:13],
-            Rd @ w_cam + c.angular_velocity_noise * noise[13:16],
-        )
-        self._queue.append((t + c.latency if delayed else t, raw))
+        noise = self.noise
+        noise.reserve(NOISE_PER_SAMPLE)
+        odometry_sample(
+            float(t), R, p, v, omega, bool(delayed), bool(self.enabled), self.params, self.state,
+            noise.values, noise.cursor, self.queue_times, self.queue_samples, self.queue_index,
+        )  # fmt: skip
+
+    def poll(self, now: float) -> int:
+        """Deliver the samples available at ``now`` into :attr:`latest_array`.
+
+        Returns:
+            The number of samples delivered so far (0: none yet); it changes
+            exactly when :attr:`latest_array` holds a new sample.
+        """
+        q = self.queue_index
+        odometry_deliver(now, self.queue_times, self.queue_samples, q, self.latest_array)
+        return int(q[2])
 
     def latest(self, now: float) -> OdometrySample | None:
         """The newest sample (:class:`cubix_mission.odometry.OdometrySample`) available
-        at ``now``; None before the first."""
-        q = self._queue
-        newest = None
-        while q and q[0][0] <= now + 1e-12:
-            newest = q.popleft()[1]
-        if newest is not None:  # build (and validate) only the sample that is read
-            self._latest = OdometrySample(*newest)
+        at ``now``; None before the first. The same object until a new one arrives."""
+        number = self.poll(now)
+        if number != self._latest_number:  # build (and validate) only the sample that is read
+            self._latest_number = number
+            s = self.latest_array
+            T = np.eye(4)
+            T[:3, :3] = s[2:11].reshape(3, 3)
+            T[:3, 3] = s[11:14]
+            self._latest = OdometrySample(float(s[0]), T, s[14:17], s[17:20])
         return self._latest
 
 
@@ -193,9 +460,10 @@ class Encoders:
 
     def measure(self, L0: Array, L0_previous: Array, dt: float) -> tuple[Array, Array]:
         """``(lengths [m], rates [m/s])`` from the true paid-out lengths now and one step ago."""
-        counts = np.floor(L0 / self.resolution)
-        previous = np.floor(L0_previous / self.resolution)
-        return counts * self.resolution, (counts - previous) * (self.resolution / dt)
+        m = L0.shape[0]
+        lengths, rates = np.empty(m), np.empty(m)
+        encoder_measure(L0, L0_previous, float(dt), self.resolution, lengths, rates)
+        return lengths, rates
 
 
 class CurrentSensor:
@@ -203,12 +471,19 @@ class CurrentSensor:
 
     Args:
         noise: 1-sigma noise [A].
-        rng: this sensor's generator.
+        rng: this sensor's generator (owned from now on: see :class:`NoiseBlock`).
     """
 
     def __init__(self, noise: float, rng: np.random.Generator) -> None:
-        self.noise = noise
+        self.noise = float(noise)
         self.rng = rng
+        self.block = NoiseBlock(rng)
 
     def measure(self, currents: Array) -> Array:
-        return currents + self.noise * self.rng.standard_normal(currents.shape[0])
+        """Measured currents [A], one normal per winch from the stream."""
+        block = self.block
+        m = currents.shape[0]
+        block.reserve(m)
+        out = np.empty(m)
+        current_measure(currents, self.noise, block.values, block.cursor, out)
+        return out
