@@ -28,7 +28,12 @@ and every later command raises :class:`LinkError`.
 
 Signing: with ``signing_key_file`` every packet sent is signed and only
 correctly signed packets are accepted (unsigned ``RADIO_STATUS`` excepted),
-see :mod:`drone.mavlink_signing`. Frames: :mod:`drone.mavlink_protocol`.
+signature before timestamp; the stream timestamps persist in
+``signing_state_file`` (default next to the key,
+``<key>.link-timestamps.json``) so replays stay refused after a restart; see
+:mod:`drone.mavlink_signing`. A ``udpout:`` to a loopback address binds its
+socket to 127.0.0.1, so nothing off this machine can answer it. Frames:
+:mod:`drone.mavlink_protocol`.
 """
 
 from __future__ import annotations
@@ -58,7 +63,13 @@ from drone.mavlink_protocol import (
     result_name,
     vector_odom_from_ned,
 )
-from drone.mavlink_signing import LINK_UNSIGNED_OK, SigningKey, allow_unsigned, load_signing_key
+from drone.mavlink_signing import (
+    LINK_UNSIGNED_OK,
+    SigningKey,
+    install_signing,
+    load_signing_key,
+)
+from drone.mavlink_signing_state import SigningState, default_state_path
 
 __all__ = ["Flavour", "MavlinkLink"]
 
@@ -84,6 +95,8 @@ class MavlinkLink:
             offboard port), ``udpout:192.168.4.1:14550``, ``tcp:127.0.0.1:5760``,
             ``/dev/ttyACM0``.
         signing_key_file: MAVLink 2 signing key file (32 raw bytes or 64 hex digits).
+        signing_state_file: where the signing timestamps persist (default
+            :func:`drone.mavlink_signing_state.default_state_path` of the key, role ``link``).
         system_id, component_id: our ids (use the vehicle's system id for a
             companion computer; 191 is ``MAV_COMP_ID_ONBOARD_COMPUTER``).
         flavour: ``"auto"``, ``"px4"`` or ``"ardupilot"``.
@@ -103,6 +116,7 @@ class MavlinkLink:
         url: str,
         *,
         signing_key_file: str | Path | None = None,
+        signing_state_file: str | Path | None = None,
         system_id: int = 1,
         component_id: int = m.MAV_COMP_ID_ONBOARD_COMPUTER,
         flavour: str = "auto",
@@ -132,6 +146,9 @@ class MavlinkLink:
             )
         self.url = url
         self.signing_key_file = None if signing_key_file is None else Path(signing_key_file)
+        if signing_state_file is None and self.signing_key_file is not None:
+            signing_state_file = default_state_path(self.signing_key_file, "link")
+        self.signing_state_file = None if signing_state_file is None else Path(signing_state_file)
         self.system_id, self.component_id = int(system_id), int(component_id)
         self.flavour = Flavour(flavour)
         self.setpoint_rate_hz = float(setpoint_rate_hz)
@@ -145,6 +162,8 @@ class MavlinkLink:
         self.baud = int(baud)
         self._conn = None
         self._thread: threading.Thread | None = None
+        self._signing_state: SigningState | None = None
+        self.input_errors = 0  #: received packets that raised while parsed or handled
 
     # -- connection -------------------------------------------------------
     def connect(self) -> None:
@@ -152,8 +171,10 @@ class MavlinkLink:
         if self._conn is not None:
             return
         key: SigningKey | None = None
+        self._signing_state: SigningState | None = None
         if self.signing_key_file is not None:
             key = load_signing_key(self.signing_key_file)
+            self._signing_state = SigningState(self.signing_state_file)
         conn = open_connection(
             self.url,
             source_system=self.system_id,
@@ -161,12 +182,7 @@ class MavlinkLink:
             baud=self.baud,
         )
         if key is not None:
-            conn.setup_signing(
-                key.secret,
-                sign_outgoing=True,
-                allow_unsigned_callback=allow_unsigned(LINK_UNSIGNED_OK),
-                link_id=0,
-            )
+            install_signing(conn.mav, key, self._signing_state, unsigned_ok=LINK_UNSIGNED_OK)
         self._reset(conn)
         self._thread = threading.Thread(target=self._io_loop, name="mavlink-link", daemon=True)
         self._thread.start()
@@ -182,9 +198,11 @@ class MavlinkLink:
                     f"{self.connect_timeout} s; the vehicle's signing key differs or it does "
                     f"not sign"
                 )
+            hint = "check the connection string and that the vehicle streams to this port"
+            if key is not None:
+                hint += "; a signing vehicle with another key stays silent: check the key"
             raise LinkTimeout(
-                f"no autopilot heartbeat on {self.url} within {self.connect_timeout} s; "
-                f"check the connection string and that the vehicle streams to this port"
+                f"no autopilot heartbeat on {self.url} within {self.connect_timeout} s; {hint}"
             )
         if self.flavour is Flavour.AUTO:
             ap = self._vehicle_autopilot
@@ -225,6 +243,8 @@ class MavlinkLink:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
+        if self._signing_state is not None:
+            self._signing_state.save(self._conn.mav.signing.timestamp)
         self._conn.close()
         self._conn = None
 
@@ -274,6 +294,9 @@ class MavlinkLink:
                     if msg is None:
                         break
                     self._handle(msg, time.monotonic())
+            except (ValueError, TypeError, AttributeError, mavlink2.MAVError) as e:
+                self.input_errors += 1  # a malformed packet the parser let through
+                log.debug("MAVLink input skipped (%d so far): %r", self.input_errors, e)
             except OSError as e:  # socket closed under us, device unplugged
                 self._latch_fault(f"MAVLink I/O failed on {self.url}: {e}")
                 return

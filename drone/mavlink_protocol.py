@@ -179,6 +179,10 @@ def command_name(command: int) -> str:
     return e.name if e is not None else f"MAV_CMD({command})"
 
 
+def _is_loopback(host: str) -> bool:
+    return host == "localhost" or host.startswith("127.")
+
+
 _URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:", "/dev/", "COM")
 
 
@@ -209,8 +213,14 @@ def open_connection(
             dialect="ardupilotmega",
             autoreconnect=False,
         )
-    except (OSError, ValueError) as e:
+    except (OSError, ValueError, OverflowError) as e:
         raise LinkError(f"cannot open MAVLink connection {url}: {e}") from e
+    if url.startswith("udpout:") and _is_loopback(url.split(":")[1]):
+        try:  # else the first send binds 0.0.0.0 and any interface could answer
+            conn.port.bind(("127.0.0.1", 0))
+        except OSError as e:
+            conn.close()
+            raise LinkError(f"cannot bind 127.0.0.1 for MAVLink connection {url}: {e}") from e
     if conn.WIRE_PROTOCOL_VERSION != "2.0":
         conn.close()
         raise LinkError(f"pymavlink opened {url} as MAVLink {conn.WIRE_PROTOCOL_VERSION}, need 2.0")

@@ -4,10 +4,17 @@ A signed MAVLink 2 packet carries a 13-byte trailer: link id, a 48-bit
 timestamp (10 us since 2015-01-01, strictly increasing per
 ``(link id, system, component)`` stream) and the first 6 bytes of
 ``SHA-256(key || header || payload || crc || link id || timestamp)``. Both
-ends share one 32-byte secret; pymavlink checks signatures and timestamps
-once :meth:`mavfile.setup_signing` was called, and asks an
-``allow_unsigned_callback(mav, msg_id)`` about packets that are unsigned or
-fail the check. A rejected packet reaches the application as ``BAD_DATA``.
+ends share one 32-byte secret. :func:`install_signing` sets pymavlink up to
+sign what it sends and replaces its incoming check, which records a packet's
+timestamp *before* verifying the signature (so one forged packet with a future
+timestamp would lock the real sender's stream out), with
+:func:`make_signature_check`: signature first (constant-time compare), then
+the timestamp, strictly newer than the stream's last accepted one, or for a
+new stream at most one minute behind our own; only then is the stream's
+timestamp recorded (:class:`drone.mavlink_signing_state.SigningState`,
+persisted so replays stay refused across restarts) and our own timestamp
+raised to it. Unsigned packets pass only if their message id is in
+``unsigned_ok``. A rejected packet reaches the application as ``BAD_DATA``.
 
 Key file: exactly 32 raw bytes, or 64 hexadecimal digits (whitespace around
 them ignored), e.g. ``head -c 32 /dev/urandom > drone.key; chmod 600 drone.key``.
@@ -17,19 +24,27 @@ by group or others is accepted with a warning.
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import logging
 import os
 import stat
+import struct
+import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from cubix_mission.errors import ConfigError
+from drone.mavlink_signing_state import SigningState
 
 __all__ = [
     "KEY_LENGTH",
     "SigningKey",
     "load_signing_key",
     "allow_unsigned",
+    "install_signing",
+    "make_signature_check",
+    "signing_timestamp_now",
     "LINK_UNSIGNED_OK",
     "VEHICLE_UNSIGNED_OK",
 ]
@@ -40,8 +55,10 @@ KEY_LENGTH = 32  #: bytes of a MAVLink 2 signing secret
 
 #: Unsigned messages a link with a key still accepts (MAVLink's advice: radio status only).
 LINK_UNSIGNED_OK = frozenset({109})  # RADIO_STATUS
-#: Unsigned messages a vehicle with a key accepts: none of them changes its state.
-VEHICLE_UNSIGNED_OK = frozenset({0, 109})  # HEARTBEAT, RADIO_STATUS
+#: Unsigned messages a vehicle with a key accepts: none (no telemetry to strangers either).
+VEHICLE_UNSIGNED_OK: frozenset[int] = frozenset()
+_EPOCH_2015 = 1420070400  #: [s] Unix time of 2015-01-01, the signing timestamps' origin
+_NEW_STREAM_LAG = 6_000_000  #: a new stream may lag our timestamp by 1 min [10 us]
 
 
 class SigningKey:
@@ -114,3 +131,67 @@ def allow_unsigned(message_ids: Iterable[int]) -> Callable[[object, int], bool]:
         return msg_id in allowed
 
     return callback
+
+
+def signing_timestamp_now() -> int:
+    """Wall-clock time as a signing timestamp [10 us since 2015-01-01]."""
+    return int((max(time.time(), _EPOCH_2015) - _EPOCH_2015) * 100_000)
+
+
+def make_signature_check(mav, state: SigningState) -> Callable[[bytearray, int, int], bool]:
+    """A ``check_signature(msgbuf, system, component)`` for ``mav`` (module docstring)."""
+
+    def check(msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        signing = mav.signing
+        if len(msgbuf) < 10 + 2 + 13 or msgbuf[0] != 0xFD:
+            state.bad_signatures += 1
+            return False
+        digest = hashlib.sha256(signing.secret_key + bytes(msgbuf[:-6])).digest()[:6]
+        if not hmac.compare_digest(digest, bytes(msgbuf[-6:])):
+            state.bad_signatures += 1
+            return False
+        link_id = msgbuf[-13]
+        low, high = struct.unpack("<IH", bytes(msgbuf[-12:-6]))
+        timestamp = low | (high << 32)
+        stream = (link_id, src_system, src_component)
+        last = state.last(stream)
+        if last is not None and timestamp <= last:
+            state.replays += 1
+            return False
+        if last is None and timestamp + _NEW_STREAM_LAG < signing.timestamp:
+            state.replays += 1
+            return False
+        signing.timestamp = max(signing.timestamp, timestamp)
+        msg_id = msgbuf[7] | (msgbuf[8] << 8) | (msgbuf[9] << 16)
+        state.accept(stream, timestamp, msg_id, signing.timestamp)
+        return True
+
+    return check
+
+
+def install_signing(
+    mav,
+    key: SigningKey,
+    state: SigningState,
+    *,
+    unsigned_ok: Iterable[int] = (),
+    link_id: int = 0,
+) -> None:
+    """Sign everything ``mav`` (a pymavlink ``MAVLink``) sends and check what it receives.
+
+    Args:
+        mav: the pymavlink encoder/decoder (``conn.mav``).
+        key: the shared secret.
+        state: stream timestamps (persisted or not); our outgoing timestamp
+            starts above the one it saved.
+        unsigned_ok: message ids accepted unsigned (none by default).
+        link_id: our link id in the signature.
+    """
+    allowed = frozenset(int(i) for i in unsigned_ok)
+    signing = mav.signing
+    signing.secret_key = key.secret
+    signing.sign_outgoing = True
+    signing.allow_unsigned_callback = allow_unsigned(allowed) if allowed else None
+    signing.link_id = int(link_id)
+    signing.timestamp = max(signing_timestamp_now(), state.timestamp + 1)
+    mav.check_signature = make_signature_check(mav, state)

@@ -26,6 +26,16 @@ anything else                          ``UNSUPPORTED``
 (``SET_POSITION_TARGET_LOCAL_NED``) in body frames (BODY_NED, BODY_OFFSET_NED,
 BODY_FRD) or local NED frames with velocity and yaw rate or yaw; the parameter
 protocol over :mod:`sim.mavlink_params`.
+
+Every field is checked before use: a parameter that must be an id, an enum
+or a flag word (ARM_DISARM param1/2, DO_SET_MODE param1-3, the message id of
+SET_MESSAGE_INTERVAL / REQUEST_MESSAGE) must be a finite integer in range,
+an interval -1 (off), 0 (default) or 1..1e9 us, a takeoff altitude finite or
+NaN (default): otherwise ``DENIED`` with the reason in a ``STATUSTEXT``. A
+handler that raises anyway is answered ``FAILED`` and counted in the
+vehicle's ``handler_errors``. Setpoints that are not finite or exceed
+:data:`MAX_SETPOINT_SPEED` / :data:`MAX_SETPOINT_YAW_RATE` are ignored and
+counted in ``CommandHandler.ignored_setpoints``.
 """
 
 from __future__ import annotations
@@ -44,10 +54,21 @@ from drone.mavlink_protocol import (
     px4_modes_from_custom,
 )
 
-__all__ = ["CommandHandler", "DEFAULT_INTERVALS", "FORCE_DISARM", "velocity_body_flu_from_setpoint"]
+__all__ = [
+    "CommandHandler",
+    "DEFAULT_INTERVALS",
+    "FORCE_DISARM",
+    "MAX_SETPOINT_SPEED",
+    "MAX_SETPOINT_YAW_RATE",
+    "integer_param",
+    "velocity_body_flu_from_setpoint",
+]
 
 m = mavlink2
 FORCE_DISARM = 21196  #: ARM_DISARM param2 magic forcing a disarm in flight
+MAX_SETPOINT_SPEED = 20.0  #: [m/s] per axis; faster setpoints are ignored, not clipped
+MAX_SETPOINT_YAW_RATE = 2.0 * math.pi  #: [rad/s]
+MAX_INTERVAL_US = 1e9  #: longest SET_MESSAGE_INTERVAL [us] (16 min)
 
 #: Default stream intervals [s] by message id (HEARTBEAT, SYS_STATUS, ATTITUDE,
 #: LOCAL_POSITION_NED, GLOBAL_POSITION_INT, GPS_RAW_INT, EXTENDED_SYS_STATE,
@@ -78,6 +99,7 @@ class CommandHandler:
     def __init__(self, vehicle) -> None:
         self.vehicle = vehicle
         self.refused = 0  #: commands answered with anything but ACCEPTED
+        self.ignored_setpoints = 0  #: setpoints with non-finite or excessive values
         self._after = None  # a reply to send right after the ack
 
     def handle(self, msg) -> None:
@@ -114,25 +136,28 @@ class CommandHandler:
             m.MAV_CMD_NAV_TAKEOFF: self._takeoff,
             m.MAV_CMD_NAV_LAND: self._land,
             m.MAV_CMD_SET_MESSAGE_INTERVAL: self._message_interval,
-            m.MAV_CMD_REQUEST_MESSAGE: lambda p: self._request(int(p[0])),
+            m.MAV_CMD_REQUEST_MESSAGE: self._request_message,
             m.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._request(148),
             m.MAV_CMD_GET_HOME_POSITION: lambda p: self._request(242),
         }.get(command)
+        v = self.vehicle
+        self._after = None
         if handler is None:
             result, reason = m.MAV_RESULT_UNSUPPORTED, f"{command_name(command)} unsupported"
         else:
-            result, reason = handler(p)
-        v = self.vehicle
+            try:
+                result, reason = handler(p)
+            except Exception as e:  # noqa: BLE001 (answered FAILED, the loop goes on)
+                v._count_error("handler_errors", command_name(command), e)
+                result, reason, self._after = m.MAV_RESULT_FAILED, "Command failed", None
         if reason:
             v.statustext(m.MAV_SEVERITY_WARNING if result else m.MAV_SEVERITY_INFO, reason)
         if result != m.MAV_RESULT_ACCEPTED:
             self.refused += 1
         v.mav.command_ack_send(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
-        if handler is not None and result == m.MAV_RESULT_ACCEPTED:
-            after = getattr(self, "_after", None)
-            if after is not None:
-                self._after = None
-                after()
+        after, self._after = self._after, None
+        if after is not None and result == m.MAV_RESULT_ACCEPTED:
+            after()
 
     def arm_refusal(self) -> str:
         """Why arming would be refused now ("" when it would not)."""
@@ -155,16 +180,18 @@ class CommandHandler:
             return m.MAV_RESULT_ACCEPTED, "Armed"
         if p[0] != 0.0:
             return m.MAV_RESULT_DENIED, f"ARM_DISARM param1 must be 0 or 1, got {p[0]}"
-        if d.flying and int(p[1]) != FORCE_DISARM:
+        if d.flying and p[1] != FORCE_DISARM:
             return m.MAV_RESULT_DENIED, "Disarming denied: not landed"
         d.disarm()
         return m.MAV_RESULT_ACCEPTED, "Disarmed"
 
     def _set_mode(self, p: tuple) -> tuple[int, str]:
         v = self.vehicle
-        if not int(p[0]) & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        base, main, sub = (integer_param(x, 0, 255) for x in p[:3])
+        if base is None or main is None or sub is None:
+            return m.MAV_RESULT_DENIED, f"DO_SET_MODE params must be integers 0..255, got {p[:3]}"
+        if not base & m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return m.MAV_RESULT_DENIED, "Mode change needs MAV_MODE_FLAG_CUSTOM_MODE_ENABLED"
-        main, sub = int(p[1]), int(p[2])
         if main == Px4MainMode.OFFBOARD:
             silence = v.now() - v.t_setpoint
             if silence > v.params["COM_OF_LOSS_T"]:
@@ -185,9 +212,9 @@ class CommandHandler:
         v = self.vehicle
         if not v.drone.armed:
             return m.MAV_RESULT_DENIED, "Takeoff denied: disarmed"
-        alt = p[6]
+        alt = float(p[6])
         height = v.params["MIS_TAKEOFF_ALT"] if math.isnan(alt) else alt - v.home[2]
-        if not 0.2 <= height <= 80.0:
+        if not 0.2 <= height <= 80.0:  # also False for +-inf
             return m.MAV_RESULT_DENIED, f"Takeoff denied: height {height:.1f} m outside 0.2..80 m"
         v.takeoff_height = height
         v.set_mode(Px4MainMode.AUTO, Px4AutoMode.TAKEOFF)
@@ -201,14 +228,24 @@ class CommandHandler:
         return m.MAV_RESULT_ACCEPTED, ""
 
     def _message_interval(self, p: tuple) -> tuple[int, str]:
-        v, msg_id, interval_us = self.vehicle, int(p[0]), p[1]
-        if msg_id not in v.intervals:
-            return m.MAV_RESULT_DENIED, f"No stream of message {msg_id}"
+        v, msg_id, interval_us = self.vehicle, integer_param(p[0], 0, 0xFFFFFF), float(p[1])
+        if msg_id is None or msg_id not in v.intervals:
+            return m.MAV_RESULT_DENIED, f"No stream of message {p[0]}"
         if interval_us == 0.0:
             v.intervals[msg_id] = DEFAULT_INTERVALS[msg_id]
+        elif interval_us == -1.0:
+            v.intervals[msg_id] = -1.0
+        elif 1.0 <= interval_us <= MAX_INTERVAL_US:
+            v.intervals[msg_id] = max(interval_us * 1e-6, 0.005)
         else:
-            v.intervals[msg_id] = -1.0 if interval_us < 0 else max(interval_us * 1e-6, 0.005)
+            return m.MAV_RESULT_DENIED, f"Interval {interval_us} us not -1, 0 or 1..1e9"
         return m.MAV_RESULT_ACCEPTED, ""
+
+    def _request_message(self, p: tuple) -> tuple[int, str]:
+        msg_id = integer_param(p[0], 0, 0xFFFFFF)
+        if msg_id is None:
+            return m.MAV_RESULT_DENIED, f"Message id {p[0]} is not an integer 0..2^24-1"
+        return self._request(msg_id)
 
     def _request(self, msg_id: int) -> tuple[int, str]:
         if msg_id not in self.vehicle.intervals and msg_id != 148:
@@ -242,14 +279,19 @@ class CommandHandler:
         v_flu = velocity_body_flu_from_setpoint(
             msg.coordinate_frame, np.array([msg.vx, msg.vy, msg.vz]), yaw_odom
         )
-        if v_flu is None or not np.all(np.isfinite(v_flu)):
+        if v_flu is None:
             return
-        yaw_rate = 0.0
-        v.setpoint_yaw = None
-        if not mask & m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE and math.isfinite(msg.yaw_rate):
-            yaw_rate = -msg.yaw_rate
-        elif not mask & m.POSITION_TARGET_TYPEMASK_YAW_IGNORE and math.isfinite(msg.yaw):
-            v.setpoint_yaw = -msg.yaw  # NED heading -> odom yaw
+        use_rate = not mask & m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+        use_yaw = not use_rate and not mask & m.POSITION_TARGET_TYPEMASK_YAW_IGNORE
+        if not (
+            np.all(np.abs(v_flu) <= MAX_SETPOINT_SPEED)  # False for NaN too
+            and (not use_rate or abs(msg.yaw_rate) <= MAX_SETPOINT_YAW_RATE)
+            and (not use_yaw or abs(msg.yaw) <= 4.0 * math.pi)
+        ):
+            self.ignored_setpoints += 1
+            return
+        yaw_rate = -msg.yaw_rate if use_rate else 0.0
+        v.setpoint_yaw = -msg.yaw if use_yaw else None  # NED heading -> odom yaw
         v.setpoint = (v_flu, yaw_rate)
         v.t_setpoint = v.now()
         v.setpoints_received += 1
@@ -293,3 +335,12 @@ def velocity_body_flu_from_setpoint(
         v_odom = F_FLU_FRD @ v
         return np.array([c * v_odom[0] + s * v_odom[1], -s * v_odom[0] + c * v_odom[1], v_odom[2]])
     return None
+
+
+def integer_param(x: float, lo: int, hi: int) -> int | None:
+    """A command parameter that must be an integer in ``lo..hi``; None if it is not
+    (NaN, inf, a fraction or out of range)."""
+    x = float(x)
+    if not (math.isfinite(x) and x == int(x) and lo <= x <= hi):
+        return None
+    return int(x)

@@ -25,9 +25,19 @@ while ``SET_POSITION_TARGET_LOCAL_NED`` arrives (refused with
 ``TEMPORARILY_REJECTED`` otherwise); a stream silent for ``COM_OF_LOSS_T``
 switches to hold for ``SIM_OBL_HOLD_T``, then ``AUTO.LAND``; ``AUTO.TAKEOFF``
 climbs to ``MIS_TAKEOFF_ALT``. Every ``COMMAND_LONG`` / ``COMMAND_INT`` gets a
-``COMMAND_ACK``; unknown commands get ``UNSUPPORTED``. With a signing key,
-unsigned or wrongly signed packets other than ``HEARTBEAT`` / ``RADIO_STATUS``
-are dropped before they reach the vehicle (:mod:`drone.mavlink_signing`).
+``COMMAND_ACK``; unknown commands get ``UNSUPPORTED``, malformed ones (NaN,
+inf, out-of-range ids, enums or intervals) ``DENIED``, and one whose handler
+raises ``FAILED``.
+
+Hostile input: the socket is on 127.0.0.1 only and telemetry goes only to
+peers that sent a valid packet (:mod:`sim.mavlink_endpoint`). With a signing
+key every unsigned or wrongly signed packet is dropped before it reaches the
+vehicle, signatures are checked before timestamps, and the stream timestamps
+are kept in ``signing_state_file`` so a replay is refused after a restart too
+(:mod:`drone.mavlink_signing`, :mod:`drone.mavlink_signing_state`). An
+exception in a message handler or in the flight step is caught, counted in
+:attr:`SimMavlinkVehicle.handler_errors` / ``loop_errors`` and logged at most
+every 5 s: the loop never stops on input.
 """
 
 from __future__ import annotations
@@ -36,20 +46,23 @@ import logging
 import math
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 
-from cubix_mission.errors import LinkError
+from cubix_mission.errors import ConfigError, LinkError
 from drone.mavlink_protocol import (
     F_FLU_FRD,
     Px4AutoMode,
     Px4MainMode,
     mavlink2,
-    open_connection,
     px4_custom_mode,
 )
-from drone.mavlink_signing import VEHICLE_UNSIGNED_OK, SigningKey, allow_unsigned
+from drone.mavlink_signing import SigningKey
+from drone.mavlink_signing_state import SigningState
+from sim.loopback import parse_udp_url
 from sim.mavlink_commands import DEFAULT_INTERVALS, CommandHandler
+from sim.mavlink_endpoint import LoopbackMavlinkEndpoint
 from sim.mavlink_params import ParamTable, default_params
 
 __all__ = ["SimMavlinkVehicle", "EARTH_RADIUS"]
@@ -82,8 +95,12 @@ class SimMavlinkVehicle:
             ``set_velocity_command``, ``step``, ``state``, ``odometry``,
             ``armed``, ``flying``, ``battery``).
         url: where to serve: ``udpin:127.0.0.1:0`` (wait for a client; read
-            :attr:`port`) or ``udpout:127.0.0.1:14540`` (send to a ground station).
+            :attr:`port`) or ``udpout:127.0.0.1:14540`` (send to a ground
+            station); loopback only, another host is a :class:`ConfigError`.
         signing_key: enforce MAVLink 2 signing with this key.
+        signing_state_file: where the signing timestamps persist
+            (:mod:`drone.mavlink_signing_state`; None: memory only, so a
+            restarted vehicle cannot refuse replays of packets older than one minute).
         system_id, component_id: the vehicle's ids (1 / 1 like PX4).
         rate_hz: loop rate [Hz]; max_step: longest physics step [s].
         step_physics: step the drone in this loop (False when a world steps it).
@@ -97,6 +114,7 @@ class SimMavlinkVehicle:
         url: str = "udpin:127.0.0.1:0",
         *,
         signing_key: SigningKey | None = None,
+        signing_state_file: str | Path | None = None,
         system_id: int = 1,
         component_id: int = 1,
         rate_hz: float = 100.0,
@@ -105,9 +123,17 @@ class SimMavlinkVehicle:
         params: dict[str, float] | None = None,
         home: tuple[float, float, float] = (47.397742, 8.545594, 488.0),
     ) -> None:
+        parse_udp_url(url, "simulated MAVLink vehicle url")  # refuse bad URLs before start()
+        for name, value in (("system_id", system_id), ("component_id", component_id)):
+            if not 1 <= int(value) <= 255:
+                raise ConfigError(f"MAVLink {name} must be in 1..255, got {value}")
         self.drone = drone
         self.url = url
         self.signing_key = signing_key
+        self.signing_state_file = None if signing_state_file is None else Path(signing_state_file)
+        self.handler_errors = 0  #: messages whose handler raised (answered FAILED if a command)
+        self.loop_errors = 0  #: exceptions in the flight step or telemetry
+        self._t_error_log = -math.inf
         self.system_id, self.component_id = int(system_id), int(component_id)
         self.rate_hz, self.max_step, self.step_physics = (
             float(rate_hz),
@@ -125,16 +151,19 @@ class SimMavlinkVehicle:
         if self._conn is not None:
             return self
         self.params = ParamTable(default_params(self.system_id), self.param_overrides)
-        conn = open_connection(
-            self.url, source_system=self.system_id, source_component=self.component_id
-        )
+        state = None
         if self.signing_key is not None:
-            conn.setup_signing(
-                self.signing_key.secret,
-                sign_outgoing=True,
-                allow_unsigned_callback=allow_unsigned(VEHICLE_UNSIGNED_OK),
-                link_id=0,
+            state = SigningState(self.signing_state_file)
+        try:
+            conn = LoopbackMavlinkEndpoint(
+                self.url,
+                source_system=self.system_id,
+                source_component=self.component_id,
+                signing_key=self.signing_key,
+                signing_state=state,
             )
+        except OSError as e:
+            raise LinkError(f"simulated vehicle cannot bind {self.url}: {e}") from e
         self._conn = conn
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -175,7 +204,14 @@ class SimMavlinkVehicle:
         """Local UDP port (of ``udpin:...:0``, chosen by the OS)."""
         if self._conn is None:
             raise LinkError("the simulated vehicle is not started")
-        return self._conn.port.getsockname()[1]
+        return self._conn.port
+
+    @property
+    def endpoint(self) -> LoopbackMavlinkEndpoint:
+        """The socket and its counters (``bad_packets``, ``foreign_datagrams``, peers)."""
+        if self._conn is None:
+            raise LinkError("the simulated vehicle is not started")
+        return self._conn
 
     @property
     def mav(self):
@@ -197,26 +233,42 @@ class SimMavlinkVehicle:
         last = time.monotonic()
         while not self._stop.is_set():
             try:
-                self._conn.select(period)
-                for _ in range(1000):
-                    msg = self._conn.recv_msg()
-                    if msg is None:
-                        break
-                    if msg.get_type() != "BAD_DATA":
-                        with self._lock:
-                            self.commands.handle(msg)
-                now = time.monotonic()
-                dt = now - last
-                if dt >= period:
-                    last = now
-                    with self._lock:
+                msgs = self._conn.receive(period)
+            except Exception as e:  # noqa: BLE001 (the loop outlives any input)
+                msgs = []
+                self._count_error("loop_errors", "receive", e)
+            for msg in msgs:
+                with self._lock:
+                    try:
+                        self.commands.handle(msg)
+                    except Exception as e:  # noqa: BLE001
+                        self._count_error("handler_errors", msg.get_type(), e)
+            now = time.monotonic()
+            dt = now - last
+            if dt >= period:
+                last = now
+                with self._lock:
+                    try:
                         self._fly(now - self.t0)
                         if self.step_physics:
                             self.drone.step(min(dt, self.max_step))
                         self._send_due(now - self.t0)
-            except OSError as e:
-                log.warning("simulated vehicle stopped: %s", e)
-                return
+                    except Exception as e:  # noqa: BLE001
+                        self._count_error("loop_errors", "flight step", e)
+
+    def _count_error(self, counter: str, where: str, e: BaseException) -> None:
+        """Count an exception in ``counter``; log at most one every 5 s."""
+        setattr(self, counter, getattr(self, counter) + 1)
+        now = time.monotonic()
+        if now - self._t_error_log >= 5.0:
+            self._t_error_log = now
+            log.warning(
+                "simulated vehicle: %s raised %r (handler errors %d, loop errors %d); loop goes on",
+                where,
+                e,
+                self.handler_errors,
+                self.loop_errors,
+            )
 
     def set_mode(self, main: int, sub: int = 0) -> None:
         if (main, sub) != (self.main_mode, self.sub_mode):

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from cubix_mission.errors import ConfigError, LinkError
+from cubix_mission.errors import ConfigError, LinkTimeout
 from drone.mavlink import MavlinkLink
 from drone.mavlink_protocol import Px4MainMode, mavlink2, open_connection
 from drone.mavlink_signing import SigningKey, load_signing_key
@@ -115,8 +115,8 @@ def test_link_with_right_key_flies_wrong_key_is_refused(signed_vehicle, tmp_path
     right.write_bytes(KEY)
     url = f"udpout:127.0.0.1:{signed_vehicle.port}"
     bad = MavlinkLink(url, signing_key_file=wrong, connect_timeout=1.5)
-    with pytest.raises(LinkError, match="wrongly signed .* signing key differs"):
-        bad.connect()
+    with pytest.raises(LinkTimeout, match="another key stays silent: check the key"):
+        bad.connect()  # the vehicle never answers a peer that has not proven the key
     assert not signed_vehicle.snapshot()["armed"]
     link = MavlinkLink(url, signing_key_file=right, connect_timeout=3.0, takeoff_height=0.5)
     link.connect()
