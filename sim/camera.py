@@ -157,6 +157,64 @@ def _clip_near(points: np.ndarray, near: float) -> np.ndarray:
     return np.array(out).reshape(-1, 3)
 
 
+class NoiseBank:
+    """Sensor noise for one camera, drawn once and reused frame after frame.
+
+    At construction the bank draws ``count`` Gaussian images of
+    ``(height + pad) x (width + pad)`` samples, each ``sigma`` grey levels,
+    from ``rng``; :meth:`next` then draws one bank index and a ``(dy, dx)``
+    offset in ``[0, pad]`` from the same ``rng`` and returns that crop (a
+    view, no copy). One generator therefore gives one sequence of noise
+    images: same seed, same frames. Each pixel's noise is N(0, sigma^2); two
+    frames share a noise pattern (shifted) only when they pick the same bank
+    image, about ``1 / count`` of frame pairs, and the same pattern at the
+    same place once in ``count (pad + 1)^2``.
+
+    Args:
+        rng: the camera's noise stream (drawn from here on).
+        shape: ``(height, width)`` of the images [px].
+        sigma: noise standard deviation [grey levels].
+        count: images in the bank.
+        pad: extra rows and columns of each image (the range of the offset) [px].
+    """
+
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        shape: tuple[int, int],
+        sigma: float,
+        count: int = 4,
+        pad: int = 16,
+    ) -> None:
+        if count < 1 or pad < 0:
+            raise ConfigError(f"NoiseBank needs count >= 1 and pad >= 0, got {count}, {pad}")
+        self.rng = rng
+        self.shape = (int(shape[0]), int(shape[1]))
+        self.sigma = float(sigma)
+        self.pad = int(pad)
+        h, w = self.shape
+        self.images = rng.standard_normal((count, h + pad, w + pad), dtype=np.float32)
+        self.images *= np.float32(sigma)
+
+    def next(self) -> np.ndarray:
+        """The next (height, width) float32 noise image [grey levels] (a view into the bank)."""
+        k, dy, dx = self.rng.integers(0, (len(self.images), self.pad + 1, self.pad + 1))
+        h, w = self.shape
+        return self.images[k, dy : dy + h, dx : dx + w]
+
+
+class _Planar(NamedTuple):
+    """A visible plane polygon of one frame: a surface or a tag, in painter's terms."""
+
+    tag: PlacedTag | None  # None: a surface
+    level: float  # grey of a surface
+    R: np.ndarray  # plane -> camera rotation
+    t: np.ndarray  # plane origin in camera [m]
+    polygon: np.ndarray  # (N, 2) float32 [px], convex, clipped to the image
+    corners: np.ndarray  # (4, 2) [px] of the whole (tag: textured square incl. quiet zone)
+    side: float  # tag: textured square edge [m]
+
+
 @dataclass(frozen=True, eq=False)
 class TagRenderer:
     """Renders a grey camera image of tags and pillar faces.
@@ -172,8 +230,11 @@ class TagRenderer:
         quiet_zone_cells: width of the white margin around the black border [cells].
         blur_sigma: Gaussian optical blur [px] (0: none).
         noise_sigma: Gaussian sensor noise [grey levels], added when
-            :meth:`render` gets an rng.
+            :meth:`render` gets a noise source.
         near: near clipping distance [m].
+        supersampling: samples per pixel along each axis when a tag is warped
+            (area sampling; 1: point sampling). Tags whose footprint exceeds
+            :data:`_SUPERSAMPLED_AREA_PX` are point-sampled.
     """
 
     intrinsics: CameraIntrinsics
@@ -187,7 +248,9 @@ class TagRenderer:
     blur_sigma: float = 0.6
     noise_sigma: float = 2.0
     near: float = 0.02
+    supersampling: int = _SUPERSAMPLING
     _textures: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _counters: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         tags = tuple(PlacedTag(int(t[0]), float(t[1]), np.asarray(t[2], float)) for t in self.tags)
@@ -205,6 +268,25 @@ class TagRenderer:
                 raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.quiet_zone_cells < 0:
             raise ConfigError(f"quiet_zone_cells must be >= 0, got {self.quiet_zone_cells}")
+        if not (int(self.supersampling) == self.supersampling and 1 <= self.supersampling <= 8):
+            raise ConfigError(f"supersampling must be a whole 1..8, got {self.supersampling}")
+        object.__setattr__(self, "supersampling", int(self.supersampling))
+        self._counters.update(frames=0, tag_warps=0)
+
+    @property
+    def tag_warps(self) -> int:
+        """Tag warps (``cv2.warpPerspective`` calls) since construction; culled tags cost none."""
+        return self._counters["tag_warps"]
+
+    @property
+    def frames(self) -> int:
+        """Frames rendered since construction."""
+        return self._counters["frames"]
+
+    def noise_bank(self, rng: np.random.Generator, count: int = 4, pad: int = 16) -> NoiseBank:
+        """A :class:`NoiseBank` of this camera's size and ``noise_sigma``, drawn from ``rng``."""
+        shape = (self.intrinsics.height, self.intrinsics.width)
+        return NoiseBank(rng, shape, self.noise_sigma, count, pad)
 
     @cached_property
     def _dictionary(self):
@@ -222,13 +304,13 @@ class TagRenderer:
         ).astype(np.float32)
 
     @cached_property
-    def _rays(self) -> tuple[np.ndarray, np.ndarray]:
-        """Per pixel, the x and y of ``K^-1 (u, v, 1)`` (the ray with unit z), (H, W) each."""
-        K = self.intrinsics
-        v, u = np.mgrid[0 : K.height, 0 : K.width].astype(np.float32)
-        return (u - np.float32(K.cx)) / np.float32(K.fx), (v - np.float32(K.cy)) / np.float32(K.fy)
+    def _image_rect(self) -> np.ndarray:
+        """The image's outline [px] (pixel centres at integers), for clipping polygons."""
+        w, h = self.intrinsics.width - 0.5, self.intrinsics.height - 0.5
+        return np.array([[-0.5, -0.5], [w, -0.5], [w, h], [-0.5, h]], np.float32)
 
     def _texture(self, tag_id: int, cell_px: int) -> np.ndarray:
+        """The tag with its quiet zone, (n, n) float32 grey levels."""
         key = (tag_id, cell_px)
         if key not in self._textures:
             marker = cv2.aruco.generateImageMarker(
@@ -250,22 +332,6 @@ class TagRenderer:
             ]
         )
 
-    def _roi(self, pixels: np.ndarray) -> tuple[int, int, int, int] | None:
-        """Integer box (u0, v0, u1, v1), exclusive ends, covering ``pixels``, clipped."""
-        K = self.intrinsics
-        u0 = max(int(math.floor(pixels[:, 0].min())) - 1, 0)
-        v0 = max(int(math.floor(pixels[:, 1].min())) - 1, 0)
-        u1 = min(int(math.ceil(pixels[:, 0].max())) + 2, K.width)
-        v1 = min(int(math.ceil(pixels[:, 1].max())) + 2, K.height)
-        return None if u0 >= u1 or v0 >= v1 else (u0, v0, u1, v1)
-
-    def _plane_depth(self, R: np.ndarray, t: np.ndarray, roi) -> np.ndarray:
-        u0, v0, u1, v1 = roi
-        n = R[:, 2]
-        ray_x, ray_y = self._rays
-        n_dot_ray = n[0] * ray_x[v0:v1, u0:u1] + n[1] * ray_y[v0:v1, u0:u1] + n[2]
-        return np.float32(n @ t) / n_dot_ray
-
     def tag_corners_in_image(self, tag: PlacedTag, transform_camera_to_world) -> np.ndarray:
         """Ideal (undistorted) pixel positions of a tag's black-border corners, (4, 2) [px].
 
@@ -277,15 +343,20 @@ class TagRenderer:
         return self._project(local @ T[:3, :3].T + T[:3, 3])
 
     def render(
-        self, transform_camera_to_world: np.ndarray, rng: np.random.Generator | None = None
+        self,
+        transform_camera_to_world: np.ndarray,
+        noise: NoiseBank | np.random.Generator | None = None,
     ) -> np.ndarray:
         """Render the view of a camera.
 
         Args:
             transform_camera_to_world: 4x4 pose of the optical camera frame
                 (x right, y down, z forward) in world.
-            rng: source of sensor noise; None renders without noise. The
-                image is a deterministic function of the pose and the rng state.
+            noise: sensor noise: a :class:`NoiseBank` (cheap: one crop of a
+                pre-drawn bank per frame; how the simulated drones' cameras
+                run), a generator (a fresh Gaussian image per frame, the
+                reference), or None (no noise). The image is a deterministic
+                function of the pose and the noise source's state.
 
         Returns:
             (height, width) uint8 grey image.
@@ -293,72 +364,159 @@ class TagRenderer:
         T_cw = np.asarray(transform_camera_to_world, dtype=float)
         if T_cw.shape != (4, 4):
             raise ConfigError(f"transform_camera_to_world must be 4x4, got shape {T_cw.shape}")
+        self._counters["frames"] += 1
         transform_world_to_camera = np.linalg.inv(T_cw)
         image = self._background.copy()
-        zbuf = np.full(image.shape, np.inf, dtype=np.float32)
-        for surface in self.surfaces:
-            T = transform_world_to_camera @ surface.transform_surface_to_world
-            self._draw_surface(image, zbuf, surface, T[:3, :3], T[:3, 3])
-        for tag in self.tags:
-            T = transform_world_to_camera @ tag.transform_tag_to_world
-            self._draw_tag(image, zbuf, tag, T[:3, :3], T[:3, 3])
+        for item in self._painter_order(self._visible(transform_world_to_camera)):
+            if item.tag is None:
+                shifted = np.rint(item.polygon * 16.0).astype(np.int32)
+                cv2.fillPoly(image, [shifted], item.level, lineType=cv2.LINE_8, shift=4)
+            else:
+                self._draw_tag(image, item)
         if self.intrinsics.has_distortion:
             image = cv2.remap(image, *self._distortion_maps, cv2.INTER_LINEAR, cv2.BORDER_REPLICATE)
         if self.blur_sigma > 0.0:
             image = cv2.GaussianBlur(image, (0, 0), self.blur_sigma)
-        if rng is not None and self.noise_sigma > 0.0:
-            noise = rng.standard_normal(image.shape, dtype=np.float32)
-            image = image + np.float32(self.noise_sigma) * noise
-        return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+        if noise is None or self.noise_sigma == 0.0:
+            return np.clip(np.rint(image), 0, 255).astype(np.uint8)
+        if isinstance(noise, NoiseBank):
+            if noise.shape != image.shape or noise.sigma != self.noise_sigma:
+                raise ConfigError(
+                    f"noise bank is {noise.shape} px at {noise.sigma} grey levels, the camera "
+                    f"{image.shape} px at {self.noise_sigma}; make it with noise_bank()"
+                )
+            sample = noise.next()
+        else:
+            sample = np.float32(self.noise_sigma) * noise.standard_normal(image.shape, np.float32)
+        return cv2.add(image, sample, dtype=cv2.CV_8U)  # rounds and saturates
 
-    def _draw_surface(self, image, zbuf, surface: Surface, R, t) -> None:
-        if float(R[:, 2] @ t) >= 0.0:  # back face (camera behind the plane)
-            return
-        hw, hh = 0.5 * surface.width, 0.5 * surface.height
-        local = np.array([[-hw, hh, 0.0], [hw, hh, 0.0], [hw, -hh, 0.0], [-hw, -hh, 0.0]])
-        polygon = _clip_near(local @ R.T + t, self.near)
-        if len(polygon) < 3:
-            return
-        pixels = self._project(polygon)
-        roi = self._roi(pixels)
-        if roi is None:
-            return
-        u0, v0, u1, v1 = roi
-        mask = np.zeros((v1 - v0, u1 - u0), np.uint8)
-        shifted = np.rint((pixels - [u0, v0]) * 16).astype(np.int32)
-        cv2.fillPoly(mask, [shifted], 1, lineType=cv2.LINE_8, shift=4)
-        depth = self._plane_depth(R, t, roi)
-        write = (mask > 0) & (depth < zbuf[v0:v1, u0:u1])
-        image[v0:v1, u0:u1][write] = self.surface_level
-        zbuf[v0:v1, u0:u1][write] = depth[write]
+    # ------------------------------------------------------------------ visibility
+    def _clip_to_image(self, pixels: np.ndarray) -> np.ndarray | None:
+        """The part of a convex polygon [px] inside the image, or None when none is."""
+        polygon = np.ascontiguousarray(pixels, dtype=np.float32)
+        lo, hi = polygon.min(axis=0), polygon.max(axis=0)
+        rect = self._image_rect
+        if lo[0] > rect[2, 0] or lo[1] > rect[2, 1] or hi[0] < rect[0, 0] or hi[1] < rect[0, 1]:
+            return None
+        if (
+            lo[0] >= rect[0, 0]
+            and lo[1] >= rect[0, 1]
+            and hi[0] <= rect[2, 0]
+            and hi[1] <= rect[2, 1]
+        ):
+            return polygon
+        area, clipped = cv2.intersectConvexConvex(polygon, rect)
+        if area <= 1e-6 or clipped is None:
+            return None
+        return clipped.reshape(-1, 2)
 
-    def _draw_tag(self, image, zbuf, tag: PlacedTag, R, t) -> None:
-        if float(R[:, 2] @ t) >= 0.0:  # back face
-            return
+    def _visible(self, transform_world_to_camera: np.ndarray) -> list[_Planar]:
+        """Surfaces and tags facing the camera, in front of it and in the image (culling)."""
+        items = []
+        for surface in self.surfaces:
+            T = transform_world_to_camera @ surface.transform_surface_to_world
+            R, t = T[:3, :3], T[:3, 3]
+            if float(R[:, 2] @ t) >= 0.0:  # back face (camera behind the plane)
+                continue
+            hw, hh = 0.5 * surface.width, 0.5 * surface.height
+            local = np.array([[-hw, hh, 0.0], [hw, hh, 0.0], [hw, -hh, 0.0], [-hw, -hh, 0.0]])
+            polygon = _clip_near(local @ R.T + t, self.near)
+            if len(polygon) < 3:
+                continue
+            pixels = self._project(polygon)
+            clipped = self._clip_to_image(pixels)
+            if clipped is not None:
+                items.append(_Planar(None, self.surface_level, R, t, clipped, pixels, 0.0))
         cells = _TAG_CELLS + 2 * self.quiet_zone_cells
-        side = tag.size * cells / _TAG_CELLS  # textured square incl. quiet zone [m]
-        h = 0.5 * side
-        local = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
-        corners = local @ R.T + t
-        if np.any(corners[:, 2] < self.near):  # partly behind the camera: skip
+        for tag in self.tags:
+            T = transform_world_to_camera @ tag.transform_tag_to_world
+            R, t = T[:3, :3], T[:3, 3]
+            if float(R[:, 2] @ t) >= 0.0:  # back face
+                continue
+            side = tag.size * cells / _TAG_CELLS  # textured square incl. quiet zone [m]
+            h = 0.5 * side
+            local = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+            corners = local @ R.T + t
+            if np.any(corners[:, 2] < self.near):  # partly behind the camera: skip
+                continue
+            pixels = self._project(corners)
+            clipped = self._clip_to_image(pixels)
+            if clipped is not None:
+                items.append(_Planar(tag, 0.0, R, t, clipped, pixels, side))
+        return items
+
+    def _depth_at(self, item: _Planar, pixel: np.ndarray) -> float:
+        """Depth (optical z) of the item's plane on the ray through ``pixel`` [m]."""
+        K = self.intrinsics
+        ray = np.array([(pixel[0] - K.cx) / K.fx, (pixel[1] - K.cy) / K.fy, 1.0])
+        n = item.R[:, 2]
+        return float(n @ item.t) / float(n @ ray)
+
+    def _painter_order(self, items: list[_Planar]) -> list[_Planar]:
+        """Back to front, from the depth order of each pair whose outlines overlap.
+
+        Two convex plane polygons that do not cross in space keep one depth
+        order over the whole of their overlap, so one depth comparison on a
+        ray through the overlap decides which is drawn over the other. A tag
+        wins the tie against the face it is printed on (1 mm). The order is a
+        topological sort of these pairs; a cycle (three or more polygons
+        overlapping each other in turn, impossible for disjoint convex
+        pillars) is broken by the polygons' mean depth.
+        """
+        n = len(items)
+        if n <= 1:
+            return items
+        behind: list[set[int]] = [set() for _ in range(n)]  # behind[i]: drawn before i
+        boxes = [(p.polygon.min(axis=0), p.polygon.max(axis=0)) for p in items]
+        for i in range(n):
+            for j in range(i + 1, n):
+                (lo_i, hi_i), (lo_j, hi_j) = boxes[i], boxes[j]
+                if np.any(lo_i >= hi_j) or np.any(lo_j >= hi_i):
+                    continue
+                area, overlap = cv2.intersectConvexConvex(items[i].polygon, items[j].polygon)
+                if area <= 1e-3 or overlap is None:
+                    continue
+                centre = overlap.reshape(-1, 2).mean(axis=0)
+                zi, zj = self._depth_at(items[i], centre), self._depth_at(items[j], centre)
+                bias_i = 1e-3 if items[i].tag is not None else 0.0
+                bias_j = 1e-3 if items[j].tag is not None else 0.0
+                if zi - bias_i < zj - bias_j:
+                    behind[i].add(j)
+                else:
+                    behind[j].add(i)
+        order, done = [], [False] * n
+        while len(order) < n:
+            ready = [i for i in range(n) if not done[i] and all(done[j] for j in behind[i])]
+            if not ready:  # a cycle: take the farthest remaining polygon
+                ready = [max((i for i in range(n) if not done[i]), key=lambda i: items[i].t[2])]
+            for i in ready:
+                done[i] = True
+                order.append(items[i])
+        return order
+
+    # ------------------------------------------------------------------ drawing
+    def _draw_tag(self, image: np.ndarray, item: _Planar) -> None:
+        """Warp the tag's texture into its bounding box only, area-sampled."""
+        K = self.intrinsics
+        lo, hi = item.polygon.min(axis=0), item.polygon.max(axis=0)
+        u0, v0 = max(int(math.floor(lo[0])), 0), max(int(math.floor(lo[1])), 0)
+        u1, v1 = min(int(math.ceil(hi[0])) + 1, K.width), min(int(math.ceil(hi[1])) + 1, K.height)
+        if u0 >= u1 or v0 >= v1:
             return
-        pixels = self._project(corners)
-        roi = self._roi(pixels)
-        if roi is None:
-            return
-        u0, v0, u1, v1 = roi
         w, h_px = u1 - u0, v1 - v0
         # Area sampling: warp at ss x ss samples per pixel and average them.
         # Point sampling would lock the cell edges to the pixel grid and bias
         # sub-pixel corners by up to ~0.3 px.
-        ss = _SUPERSAMPLING if w * h_px <= _SUPERSAMPLED_AREA_PX else 1
+        ss = self.supersampling if w * h_px <= _SUPERSAMPLED_AREA_PX else 1
         # One texel per sample along the longest edge: bilinear interpolation
         # of the binary texture then ramps over one sample, which is the
         # sample's own area coverage, and the ss x ss mean is the pixel's.
+        cells = _TAG_CELLS + 2 * self.quiet_zone_cells
+        pixels = item.corners
         edge_px = float(np.max(np.linalg.norm(pixels - np.roll(pixels, 1, axis=0), axis=1)))
         cell_px = int(np.clip(round(ss * edge_px / cells), 1, 64))
-        texture = self._texture(tag.tag_id, cell_px)
-        n_px = texture.shape[0]
+        texture = self._texture(item.tag.tag_id, cell_px)
+        n_px, side = texture.shape[0], item.side
         # A: texture pixel (a, b) -> plane (x, y) [m]; pixel centres at integers.
         A = np.array(
             [
@@ -375,36 +533,26 @@ class TagRenderer:
                 [0.0, 0.0, 1.0],
             ]
         )
-        H = S @ self.intrinsics.camera_matrix @ np.column_stack([R[:, 0], R[:, 1], t]) @ A
-        warped = cv2.warpPerspective(
+        H = S @ K.camera_matrix @ np.column_stack([item.R[:, 0], item.R[:, 1], item.t]) @ A
+        region = image[v0:v1, u0:u1]
+        # The samples start as the pixels under them; the warp overwrites the
+        # ones on the tag (BORDER_TRANSPARENT) and the block mean blends them.
+        if ss > 1:
+            samples = cv2.resize(region, (ss * w, ss * h_px), interpolation=cv2.INTER_NEAREST)
+        else:
+            samples = region.copy()
+        cv2.warpPerspective(
             texture,
             H,
             (ss * w, ss * h_px),
+            dst=samples,
             flags=cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=float("nan"),
+            borderMode=cv2.BORDER_TRANSPARENT,
         )
-        inside = ~np.isnan(warped)
+        self._counters["tag_warps"] += 1
         if ss > 1:  # INTER_AREA at an integer factor is the exact block mean
-            coverage = cv2.resize(
-                inside.astype(np.float32), (w, h_px), interpolation=cv2.INTER_AREA
-            )
-            mean = cv2.resize(
-                np.where(inside, warped, 0.0).astype(np.float32),
-                (w, h_px),
-                interpolation=cv2.INTER_AREA,
-            )
-        else:
-            coverage = inside.astype(np.float32)
-            mean = np.where(inside, warped, 0.0)
-        value = mean / np.maximum(coverage, 1e-6)
-        depth = self._plane_depth(R, t, roi)
-        # The tag is printed on its face: it wins depth ties against that face.
-        region = image[v0:v1, u0:u1]
-        zregion = zbuf[v0:v1, u0:u1]
-        write = (coverage > 0.0) & (depth < zregion + 1e-3)
-        region[write] = (coverage * value + (1.0 - coverage) * region)[write]
-        zregion[write & (coverage >= 0.5)] = depth[write & (coverage >= 0.5)]
+            samples = cv2.resize(samples, (w, h_px), interpolation=cv2.INTER_AREA)
+        region[...] = samples
 
     @cached_property
     def _distortion_maps(self) -> tuple[np.ndarray, np.ndarray]:
