@@ -13,6 +13,14 @@ station listening there (MAVSDK ``udpin://0.0.0.0:14540``, QGroundControl on
 The Tello endpoint (:mod:`sim.tello_server`) listens on ``--host:--port`` and
 sends its state to ``--state-port`` of whoever sent ``command``.
 
+Loopback only: every socket is bound to 127.0.0.1, and a URL or ``--host``
+naming another address (``0.0.0.0`` included) is refused, like a port out of
+1..65535, a bad system id or an unreadable signing key or state file: the
+message goes to stderr and the exit code is 2. With ``--signing-key`` the
+vehicle keeps its signing timestamps in ``--signing-state`` (default:
+``<key>.vehicle-timestamps.json`` next to the key), so a replayed packet is
+refused after a restart too.
+
 The first line printed says where it serves. Ctrl-C (SIGINT) or SIGTERM stops
 it cleanly (exit code 0); ``--duration`` stops it after that many seconds.
 The simulator is imported here, in the composition root, only when the
@@ -47,8 +55,13 @@ def add_sim_drone_parser(subparsers) -> argparse.ArgumentParser:
         help="MAVLink: udpout:HOST:PORT (send to a GCS) or udpin:HOST:PORT (wait for one)",
     )
     p.add_argument("--signing-key", type=Path, help="MAVLink: enforce signing with this key file")
+    p.add_argument(
+        "--signing-state",
+        type=Path,
+        help="MAVLink: signing timestamps file (default: KEY.vehicle-timestamps.json)",
+    )
     p.add_argument("--system-id", type=int, default=1, help="MAVLink system id (default 1)")
-    p.add_argument("--host", default="127.0.0.1", help="Tello: address to listen on")
+    p.add_argument("--host", default="127.0.0.1", help="Tello: address to listen on (loopback)")
     p.add_argument("--port", type=int, default=8889, help="Tello: command port (0: any free)")
     p.add_argument("--state-port", type=int, default=8890, help="Tello: client's state port")
     p.add_argument("--seed", type=int, default=0, help="seed of the odometry drift")
@@ -58,27 +71,42 @@ def add_sim_drone_parser(subparsers) -> argparse.ArgumentParser:
 
 def _endpoint(args):
     from drone.mavlink_signing import load_signing_key
+    from drone.mavlink_signing_state import default_state_path
     from sim.drone_dynamics import VelocityDrone
+    from sim.loopback import check_port
 
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")
-    drone = VelocityDrone(seed=args.seed)
     if args.link == "mavlink":
         from sim.mavlink_vehicle import SimMavlinkVehicle
 
-        key = load_signing_key(args.signing_key) if args.signing_key else None
-        vehicle = SimMavlinkVehicle(drone, args.url, signing_key=key, system_id=args.system_id)
+        key, state_file = None, None
+        if args.signing_key:
+            key = load_signing_key(args.signing_key)
+            state_file = args.signing_state or default_state_path(args.signing_key, "vehicle")
+        elif args.signing_state:
+            raise ConfigError("--signing-state needs --signing-key")
+        vehicle = SimMavlinkVehicle(
+            VelocityDrone(seed=args.seed),
+            args.url,
+            signing_key=key,
+            signing_state_file=state_file,
+            system_id=args.system_id,
+        )
         vehicle.start()
         url = args.url
         if url.startswith("udpin:"):
-            url = f"udpin:{url.split(':')[1]}:{vehicle.port}"
-        signing = ", signing enforced" if key is not None else ""
+            url = f"udpin:127.0.0.1:{vehicle.port}"
+        signing = f", signing enforced (timestamps in {state_file})" if key is not None else ""
         where = f"MAVLink vehicle {args.system_id}/1 (PX4) on {url}{signing}"
         return vehicle, where
     from sim.tello_server import SimTelloServer
 
-    server = SimTelloServer(drone, args.host, args.port, args.state_port).start()
-    where = f"Tello SDK on {args.host}:{server.port}, state to port {args.state_port}"
+    state_port = check_port(args.state_port, "--state-port", allow_zero=False)
+    check_port(args.port, "--port", allow_zero=True)
+    server = SimTelloServer(VelocityDrone(seed=args.seed), args.host, args.port, state_port)
+    server.start()
+    where = f"Tello SDK on 127.0.0.1:{server.port}, state to port {state_port}"
     return server, where
 
 

@@ -15,7 +15,8 @@ vgz:0;templ:60;temph:63;tof:90;h:80;bat:87;baro:488.90;time:12;agx:0.00;
 agy:0.00;agz:-1000.00;``. A line without the fields we need (``yaw``,
 ``vgx``, ``vgy``, ``vgz``, ``h``, ``bat``) or with non-numbers is counted in
 :attr:`TelloLink.malformed_states` and skipped; state from another address
-than ``host`` is counted in ``foreign_states`` and ignored.
+than ``host`` is counted in ``foreign_states`` and ignored, like a reply from
+another address than ``host:port`` (``foreign_replies``).
 
 Frames and units (converted here only). The SDK does not document them; we
 take, and :mod:`sim.tello_server` serves: ``yaw`` [deg] clockwise seen from
@@ -159,6 +160,7 @@ class TelloLink:
         self.malformed_states = 0  #: state datagrams that did not parse
         self.foreign_states = 0  #: state datagrams from another address than ``host``
         self.stray_replies = 0  #: replies that came after their command timed out
+        self.foreign_replies = 0  #: datagrams on the command socket not from ``host:port``
 
     # -- connection -------------------------------------------------------
     def open(self) -> None:
@@ -255,8 +257,10 @@ class TelloLink:
                 continue
             except OSError:
                 return
-            if addr[1] == self.port:
-                self._replies.put(data.decode("utf-8", "replace").strip())
+            if addr[1] == self.port and addr[0] == self._host_ip:
+                self._replies.put(data[:1024].decode("utf-8", "replace").strip())
+            else:
+                self.foreign_replies += 1  # not our drone's command port
 
     def _state_loop(self) -> None:
         while not self._stop.is_set():
@@ -356,6 +360,8 @@ class TelloLink:
     def _send_command(self, text: str, raw: bool = False) -> str:
         if self._cmd_sock is None:
             raise LinkError(f"Tello link {self.host}:{self.port} is not open; call connect() first")
+        if not (text.isascii() and text.isprintable() and text.strip()):
+            raise ConfigError(f"a Tello SDK command is printable ASCII text, got {text!r}")
         if not raw:
             self._require_ok()
         if text.split()[0] in _SLOW_COMMANDS:

@@ -5,9 +5,10 @@ endpoint (:mod:`sim.mavlink_vehicle` or :mod:`sim.tello_server`) on an
 ephemeral 127.0.0.1 port to serve ``drone`` and returns a
 :class:`drone.mavlink.MavlinkLink` / :class:`drone.tello.TelloLink` talking to
 it; closing the link stops the endpoint. A ``signing_key`` configures both
-ends. Connection keys (``url``, ``host``, ``port``, ``state_port``,
-``bind_host``) are ignored: the endpoint picks free loopback ports, never any
-other address.
+ends; their signing timestamps persist next to the key
+(``<key>.vehicle-timestamps.json`` and ``<key>.link-timestamps.json``).
+Connection keys (``url``, ``host``, ``port``, ``state_port``, ``bind_host``)
+are ignored: both ends bind 127.0.0.1 on free ports, never any other address.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from drone.factory import link_kwargs
 from drone.link import DroneState, Frame
 from drone.mavlink import MavlinkLink
 from drone.mavlink_signing import load_signing_key
+from drone.mavlink_signing_state import default_state_path
 from drone.tello import TelloLink
 from sim.mavlink_vehicle import SimMavlinkVehicle
 from sim.tello_server import SimTelloServer
@@ -75,8 +77,13 @@ def serve_link(config: Mapping, sim_drone, *, step_physics: bool = True):
     if kind == "mavlink":
         kwargs = link_kwargs(config, kind)
         key_file = kwargs.get("signing_key_file")
-        key = None if key_file is None else load_signing_key(Path(key_file))
-        vehicle = SimMavlinkVehicle(sim_drone, signing_key=key, step_physics=step_physics).start()
+        key, state_file = None, None
+        if key_file is not None:
+            key = load_signing_key(Path(key_file))
+            state_file = default_state_path(key_file, "vehicle")
+        vehicle = SimMavlinkVehicle(
+            sim_drone, signing_key=key, signing_state_file=state_file, step_physics=step_physics
+        ).start()
         kwargs.pop("url", None)
         return _ServedLink(MavlinkLink(f"udpout:127.0.0.1:{vehicle.port}", **kwargs), vehicle)
     if kind == "tello":

@@ -23,6 +23,23 @@ Replies (SDK semantics):
   ``baro?``, ``wifi?``, ``sdk?``, ``sn?``: the value;
 - while a command is running, another (except rc, stop, emergency): ``error Busy``;
 - anything else: ``unknown command: ...``.
+
+Hostile input (the SDK says nothing; the simulated Tello chooses):
+
+- it binds 127.0.0.1 only (another ``host`` is a :class:`ConfigError`), ignores
+  datagrams from a non-loopback source, and checks its ports at construction
+  (command port 0..65535, 0 = any free; state port 1..65535, 0 = not known yet);
+- only the *controller*, the address that sent ``command`` first, is obeyed.
+  Anyone else gets ``error Not the controlling client`` to every datagram
+  (``command`` included), and nothing is done. A new client may take over by
+  sending ``command`` only after the controller has been silent for
+  ``client_timeout`` (15 s, the auto-land time: a flying drone has landed by then);
+- a datagram from the controller that is not printable ASCII, or is longer
+  than :data:`MAX_COMMAND_BYTES`, is answered ``error Not an ASCII command`` /
+  ``error Command too long``; before ``command`` nothing is answered;
+- an exception while handling a datagram or flying is caught and counted in
+  :attr:`SimTelloServer.handler_errors` (logged at most every 5 s): the
+  server thread never dies on input.
 """
 
 from __future__ import annotations
@@ -36,14 +53,17 @@ import time
 import numpy as np
 
 from cubix_mission.errors import LinkError
+from sim.loopback import check_port, is_loopback_source, loopback_host
 
-__all__ = ["SimTelloServer"]
+__all__ = ["SimTelloServer", "MAX_COMMAND_BYTES", "command_text"]
 
 log = logging.getLogger(__name__)
 
 _MOVES = {"up": (0, 0, 1), "down": (0, 0, -1), "left": (0, 1, 0), "right": (0, -1, 0),
           "forward": (1, 0, 0), "back": (-1, 0, 0)}  # fmt: skip
 _QUERIES = ("battery?", "speed?", "time?", "height?", "tof?", "baro?", "wifi?", "sdk?", "sn?")
+MAX_COMMAND_BYTES = 256  #: longest SDK command accepted (the longest real one is ~60)
+NOT_CONTROLLER = "error Not the controlling client"
 
 
 class SimTelloServer:
@@ -51,12 +71,18 @@ class SimTelloServer:
 
     Args:
         drone: the flying body (:class:`sim.drone_dynamics.VelocityDrone` methods).
-        host, port: where to listen for commands (port 0: any free one; read :attr:`port`).
-        state_port: the client's state port (may be set after :meth:`start`).
+        host, port: where to listen for commands (``127.0.0.1`` only; port 0: any
+            free one; read :attr:`port`).
+        state_port: the client's state port, 1..65535 (0: set it after :meth:`start`).
         state_rate_hz: state string rate [Hz]; rate_hz: loop rate [Hz].
         auto_land_timeout: no command for this long in flight lands the drone [s].
         rc_full_scale [m/s], rc_yaw_full_scale [rad/s]: speed at rc 100.
         step_physics: step the drone in this loop; max_step: longest step [s].
+        client_timeout: controller silence after which another client may send
+            ``command`` and take over [s].
+
+    Raises:
+        ConfigError: a host other than loopback, or a port out of range.
     """
 
     def __init__(
@@ -73,9 +99,17 @@ class SimTelloServer:
         rc_yaw_full_scale: float = math.radians(100.0),
         step_physics: bool = True,
         max_step: float = 0.05,
+        client_timeout: float = 15.0,
     ) -> None:
         self.drone = drone
-        self.host, self._port, self.state_port = host, int(port), int(state_port)
+        self.host = loopback_host(host, "simulated Tello")
+        self._port = check_port(port, "simulated Tello command port", allow_zero=True)
+        self.state_port = state_port
+        self.client_timeout = float(client_timeout)
+        self.handler_errors = 0  #: datagrams or loop steps that raised (caught, counted)
+        self.refused_datagrams = 0  #: from non-controllers, non-ASCII or too long
+        self.foreign_datagrams = 0  #: from a non-loopback source (dropped)
+        self._t_error_log = -math.inf
         self.state_rate_hz, self.rate_hz = float(state_rate_hz), float(rate_hz)
         self.auto_land_timeout = float(auto_land_timeout)
         self.rc_full_scale, self.rc_yaw_full_scale = float(rc_full_scale), float(rc_yaw_full_scale)
@@ -98,6 +132,7 @@ class SimTelloServer:
         self._stop = threading.Event()
         self.sdk_mode = False
         self.client: tuple[str, int] | None = None
+        self.t_client = -math.inf  # last datagram from the client
         self.speed = 0.5  # move speed [m/s] ("speed x" sets it in cm/s)
         self.pending: dict | None = None  # running command: kind, target, reply
         self.rc = (np.zeros(3), 0.0)
@@ -125,6 +160,16 @@ class SimTelloServer:
         self.stop()
 
     @property
+    def state_port(self) -> int:
+        """The controller's state port (0: not known yet, no state is sent)."""
+        return self._state_port
+
+    @state_port.setter
+    def state_port(self, value: int) -> None:
+        port = check_port(value, "simulated Tello state port", allow_zero=True)
+        self._state_port = port
+
+    @property
     def port(self) -> int:
         """The command port actually bound."""
         if self._sock is None:
@@ -136,37 +181,66 @@ class SimTelloServer:
         last = next_state = time.monotonic()
         while not self._stop.is_set():
             try:
-                data, addr = self._sock.recvfrom(2048)
+                data, addr = self._sock.recvfrom(MAX_COMMAND_BYTES + 1)
             except TimeoutError:
                 data = None
             except OSError:
-                return
+                if self._stop.is_set():
+                    return
+                data = None  # e.g. ICMP port unreachable of a state datagram: keep serving
             with self._lock:
-                if data is not None:
-                    self._on_datagram(data, addr)
-                now = time.monotonic()
-                if now - last >= 0.5 / self.rate_hz:
-                    self._fly(now)
-                    if self.step_physics:
-                        self.drone.step(min(now - last, self.max_step))
-                    last = now
-                    self._finish_pending()
-                if self.sdk_mode and now >= next_state:
-                    next_state = max(next_state + 1.0 / self.state_rate_hz, now)
-                    self._send(self.state_string(), (self.client[0], self.state_port))
+                try:
+                    if data is not None:
+                        self._on_datagram(data, addr)
+                    now = time.monotonic()
+                    if now - last >= 0.5 / self.rate_hz:
+                        self._fly(now)
+                        if self.step_physics:
+                            self.drone.step(min(now - last, self.max_step))
+                        last = now
+                        self._finish_pending()
+                    if self.sdk_mode and now >= next_state:
+                        next_state = max(next_state + 1.0 / self.state_rate_hz, now)
+                        if self._state_port:
+                            self._send(self.state_string(), (self.client[0], self._state_port))
+                except Exception as e:  # noqa: BLE001 (the server outlives any input)
+                    self._count_error(e)
+
+    def _count_error(self, e: BaseException) -> None:
+        self.handler_errors += 1
+        now = time.monotonic()
+        if now - self._t_error_log >= 5.0:
+            self._t_error_log = now
+            log.warning("simulated Tello: %r (%d so far); serving on", e, self.handler_errors)
 
     def _send(self, text: str, addr) -> None:
         try:
-            self._sock.sendto(text.encode("ascii"), addr)
+            self._sock.sendto(text.encode("ascii", "replace"), addr)
         except OSError as e:
             log.debug("tello send to %s failed: %s", addr, e)
 
     def _on_datagram(self, data: bytes, addr) -> None:
-        text = data.decode("ascii", "replace").strip()
+        if not is_loopback_source(addr):
+            self.foreign_datagrams += 1
+            return
+        now = time.monotonic()
+        text, problem = command_text(data)
+        if self.client is not None and addr != self.client:
+            silent = now - self.t_client > self.client_timeout
+            if not (silent and text == "command"):
+                self.refused_datagrams += 1
+                self._send(NOT_CONTROLLER, addr)
+                return
+            log.info("simulated Tello: controller %s silent, %s takes over", self.client, addr)
         if not self.sdk_mode and text != "command":
+            return  # before SDK mode a Tello answers nothing
+        self.t_client = now
+        if problem:
+            self.refused_datagrams += 1
+            self._send(f"error {problem}", addr)
             return
         self.commands_received += 1
-        self.t_command = time.monotonic()
+        self.t_command = now
         reply = self._command(text, addr)
         if reply is not None:
             self._send(reply, addr)
@@ -330,3 +404,13 @@ def _ints(words: list[str], n: int, lo: int, hi: int) -> list[int] | None:
     except ValueError:
         return None
     return vals if all(lo <= x <= hi for x in vals) else None
+
+
+def command_text(data: bytes) -> tuple[str, str]:
+    """``(text, problem)`` of one datagram: the stripped ASCII command, or a reason
+    (``"Not an ASCII command"``, ``"Command too long"``) with empty text."""
+    if len(data) > MAX_COMMAND_BYTES:
+        return "", "Command too long"
+    if not all(32 <= b < 127 or b in (9, 10, 13) for b in data):
+        return "", "Not an ASCII command"
+    return data.decode("ascii").strip(), ""
