@@ -1,4 +1,11 @@
-"""Controller step and tension solve along a moving path (m = 8 and m = 4)."""
+"""Controller step and tension solve along a moving path (m = 8 and m = 4), for the
+compiled active-set QP (the fused kernel, default) and the OSQP / quadprog options.
+
+The tension solve is timed through ``TensionSolver.solve`` on the wrenches and wire
+matrices the controller produced along the path, one solver per method, so the warm
+start sees the same tick-to-tick changes as in the loop. Each row's note gives the
+ratio to OSQP measured in the same run (the machine may be shared).
+"""
 
 from __future__ import annotations
 
@@ -13,6 +20,7 @@ from cubix_mission.kinematics import WireLayout
 from cubix_mission.layouts import frame_8wire_layout
 from cubix_mission.robot import load_robot
 from cubix_mission.spatial import matrix_from_rpy, quat_xyzw_from_matrix
+from cubix_mission.tension import TensionSolver
 
 
 def _path(n: int):
@@ -24,7 +32,7 @@ def _path(n: int):
     return z, yaw
 
 
-def _bench(layout: WireLayout, n: int, label: str, solver: str = "osqp") -> list[dict]:
+def _bench(layout: WireLayout, n: int, solver: str) -> tuple[np.ndarray, np.ndarray]:
     robot = load_robot()
     ctrl = PoseController(robot, layout, tension_solver=solver)
     z, yaw = _path(n)
@@ -57,22 +65,20 @@ def _bench(layout: WireLayout, n: int, label: str, solver: str = "osqp") -> list
             )
         )
     step = time_calls(lambda i: ctrl.step(states[i % n], refs[i % n]), n)
-    W = ctrl.geometry.W
     wrenches = []
     for k in range(n):
         ctrl.step(states[k], refs[k])
-        wrenches.append((W.copy(), ctrl.output.reference.copy()))
-    solve = time_calls(lambda i: ctrl.solver.solve(*wrenches[i % n]), n)
-    m = layout.num_wires
-    goal_step = "<= 100 us median, <= 250 us p99" if m == 8 else ""
-    suffix = "" if solver == "osqp" else f"_{solver}"
-    note = {"osqp": "OSQP, polished, warm-started", "quadprog": "quadprog, dual active set"}
-    return [
-        row(f"controller_step_m{m}{suffix}", step, goal_step, f"{label}, {solver}"),
-        row(
-            f"tension_solve_{solver}_m{m}", solve, "<= 30 us median" if m == 8 else "", note[solver]
-        ),
-    ]
+        wrenches.append((ctrl.wire_matrix.copy(), ctrl.output.reference.copy()))
+    tension = TensionSolver(layout.num_wires, robot.f_min, robot.f_max, method=solver)
+    solve = time_calls(lambda i: tension.solve(*wrenches[i % n]), n)
+    return step, solve
+
+
+_NOTES = {
+    "active_set": "compiled primal active set, warm-started",
+    "osqp": "OSQP, polished, warm-started",
+    "quadprog": "quadprog, dual active set",
+}
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -80,7 +86,31 @@ def run(quick: bool = False) -> list[dict]:
     layout = frame_8wire_layout()
     four = WireLayout((0, 1, 2, 3), layout.anchors_in_world[:4])
     rows = []
-    for solver in ("osqp", "quadprog"):
-        rows += _bench(layout, n, "frame layout, lift path", solver)
-        rows += _bench(four, n, "4 wires", solver)
+    for lay, label in ((layout, "frame layout, lift path"), (four, "4 wires")):
+        m = lay.num_wires
+        res = {s: _bench(lay, n, s) for s in ("active_set", "osqp", "quadprog")}
+        base_step = np.median(res["osqp"][0])
+        base_solve = np.median(res["osqp"][1])
+        for solver, (step, solve) in res.items():
+            suffix = "" if solver == "active_set" else f"_{solver}"
+            goal_step = "<= 30 us median, <= 80 us p99" if m == 8 and not suffix else ""
+            ratio = np.median(step) / base_step
+            rows.append(
+                row(
+                    f"controller_step_m{m}{suffix}",
+                    step,
+                    goal_step,
+                    f"{label}, {solver}; {ratio:.2f} x OSQP step",
+                )
+            )
+            goal_solve = "<= 5 us median" if m == 8 and not suffix else ""
+            ratio = np.median(solve) / base_solve
+            rows.append(
+                row(
+                    f"tension_solve_{solver}_m{m}",
+                    solve,
+                    goal_solve,
+                    f"{_NOTES[solver]}; {ratio:.2f} x OSQP",
+                )
+            )
     return rows

@@ -12,6 +12,13 @@ against gravity, in body axes. :meth:`BodyModel.gravity_wrench` converts it to
 
 which equals ``[m g e_z; c x (m g e_z)]`` with ``c`` the CoM offset in world
 (tests check this against that independent expression).
+
+The 1 kHz controller does not call pinocchio: at set-up it takes the combined
+mass, CoM and spatial inertia from this model
+(:attr:`BodyModel.mass`, :attr:`BodyModel.com_in_body`,
+:attr:`BodyModel.spatial_inertia_in_body`) into its compiled kernel
+(:mod:`cubix_mission.control_kernels`); :meth:`BodyModel.gravity_wrench` and
+:meth:`BodyModel.spatial_inertia_in_world` are the references its tests use.
 """
 
 from __future__ import annotations
@@ -89,6 +96,12 @@ class BodyModel:
     @property
     def has_payload(self) -> bool:
         return self._payload is not None
+
+    @property
+    def spatial_inertia_in_body(self) -> Array:
+        """6x6 spatial inertia about the body centre in body axes, linear part first
+        (pinocchio's ``Inertia.matrix()``) [kg, kg m, kg m^2]; a copy."""
+        return self._inertia_body.copy()
 
     def gravity_wrench(self, rotation: Array, position: Array) -> Array:
         """Wrench the wires must apply to hold the body against gravity,

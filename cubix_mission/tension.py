@@ -1,4 +1,5 @@
-"""Tension distribution: paper eq. 2 solved with OSQP.
+"""Tension distribution: paper eq. 2, solved by a compiled active-set method (OSQP,
+quadprog as options and references).
 
 The paper's tension calculator solves
 
@@ -7,50 +8,98 @@ The paper's tension calculator solves
     \\min_f \\; \\|f\\|^2 + (w - W f)^\\top \\Lambda (w - W f)
     \\quad \\text{s.t.} \\quad f_{min} \\le f \\le f_{max}
 
-We solve the same problem with the residual as an explicit variable,
-``x = [f; r]`` and ``W f + r = w``::
+which, dropping the constant ``w^T Lambda w``, is the dense box-constrained QP
 
-    min  f^T f + r^T Lambda r
-    s.t. W f + r = w,   f_min <= f <= f_max
+.. math::
 
-which is algebraically identical (substitute ``r = w - W f``) but keeps OSQP's
-``P`` constant and diagonal: per tick only the ``W`` block of ``A`` and the
-equality bounds change, so the problem is set up once with fixed sparsity and
-warm-started every tick.
+    \\min_f \\; f^\\top H f - 2 c^\\top f, \\quad
+    H = I + W^\\top \\Lambda W, \\quad c = W^\\top \\Lambda w .
+
+**Methods** (:class:`TensionSolver` ``method``):
+
+- ``"active_set"`` (default): a primal active-set method for box constraints,
+  compiled with numba (:func:`solve_box_qp`). The working set (which wires sit
+  on ``f_min`` / ``f_max``) and the tensions of the previous tick are the warm
+  start, so along a path a tick usually costs one 8x8 Cholesky factorisation.
+  ``H`` is positive definite (eigenvalues >= 1), so every subproblem is a
+  well-posed linear system and the method terminates finitely; should it still
+  not converge within its iteration cap, or meet a numerical problem (a
+  non-positive pivot), the tick falls back to OSQP and says so
+  (:attr:`TensionSolver.fallbacks`, :attr:`TensionSolution.solver`).
+- ``"osqp"``: OSQP on the same problem with the residual as an explicit
+  variable, ``x = [f; r]``, ``W f + r = w``, ``min f^T f + r^T Lambda r``, which
+  keeps OSQP's ``P`` constant and diagonal: per tick only the ``W`` block of
+  ``A`` and the equality bounds change (set up once, warm-started).
+- ``"quadprog"``: the Goldfarb-Idnani dual active-set method on the dense form.
+
+All three are exact to round-off (tests compare them to 1e-6 N).
 
 **Units and the choice of Lambda.** Force rows are in N and moment rows in N m.
 Moments are normalised by a characteristic length ``L_c`` (default 0.13 m, the
 cube's half edge): ``Lambda = lambda * diag(1, 1, 1, 1/L_c^2, 1/L_c^2, 1/L_c^2)``,
-so a moment residual counts like the force at the lever arm ``L_c``. With the
-push-through identity the unconstrained residual is
-``r = (I + W Lambda... )^{-1} w``, of size about ``|w| / (lambda sigma_min^2)``
-where ``sigma_min`` is the smallest singular value of the normalised ``W``.
-For CubiX layouts ``sigma_min^2`` is O(0.1-1) and ``|w|`` is O(100 N), so the
-default ``lambda = 1e6`` leaves residuals of O(1e-3) N (and O(1e-4) N m), far
-below 0.05 N / 0.005 N m and far below what the PID can resolve (DESIGN
-pitfall: a small Lambda leaves a residual that drifts). The cost of a large
-lambda is only that the ``||f||^2`` term then acts as a tie-breaker among exact
-solutions, which is its purpose.
+so a moment residual counts like the force at the lever arm ``L_c``. The
+unconstrained residual is of size about ``|w| / (lambda sigma_min^2)`` where
+``sigma_min`` is the smallest singular value of the normalised ``W``. For CubiX
+layouts ``sigma_min^2`` is O(0.1-1) and ``|w|`` is O(100 N), so the default
+``lambda = 1e6`` leaves residuals of O(1e-3) N (and O(1e-4) N m), far below
+0.05 N / 0.005 N m and far below what the PID can resolve (DESIGN pitfall: a
+small Lambda leaves a residual that drifts). The cost of a large lambda is only
+that the ``||f||^2`` term then acts as a tie-breaker among exact solutions,
+which is its purpose.
+
+**Status** (:class:`TensionStatus`): ``OPTIMAL`` when the residual is within
+:data:`RESIDUAL_FORCE_TOL` / :data:`RESIDUAL_MOMENT_TOL`, else ``UNREACHABLE``
+(the best tensions are returned); ``INACCURATE`` when OSQP stopped early.
 
 OSQP settings (DESIGN pitfall): ``eps_abs = eps_rel = 1e-7`` and ``polishing``
 on; polishing solves the KKT system of the identified active set, so the
 result matches an exact QP solver to ~1e-6 N.
+
+**Compiled functions** (numba, arrays and scalars only, callable from other
+``@njit`` code; ``m`` wires):
+
+- ``solve_box_qp(W, wrench, weight, f_min, f_max, tensions, active, work,
+  max_iter) -> int``: W (6, m), wrench (6,), weight (6,) the Lambda diagonal,
+  f_min / f_max (m,) [N], tensions (m,) in/out (warm start in, solution out)
+  [N], active (m,) in/out working set (-1.0 on f_min, +1.0 on f_max, 0.0 free),
+  work (:func:`qp_work_size`) scratch; returns the iteration count (>= 1), or
+  :data:`QP_MAX_ITER_REACHED` / :data:`QP_NUMERICAL_ERROR` (< 0).
+- ``classify_tensions(W, wrench, f_min, f_max, tensions, achieved, residual,
+  low, high) -> int``: clips tensions into the bounds, writes ``W f``, the
+  residual and the saturation flags, returns :data:`STATUS_OPTIMAL` or
+  :data:`STATUS_UNREACHABLE`.
+- ``tension_qp_kernel(W, wrench, qp_params, tensions, active, achieved,
+  residual, flags, work) -> (status, iterations)``: both of the above;
+  ``qp_params`` = ``[weight (6), max_iter, f_min (m), f_max (m)]``, flags (2, m)
+  bool (rows: on f_min, on f_max); status :data:`STATUS_FAILED` means the
+  caller must solve otherwise, :data:`STATUS_BAD_INPUT` means non-finite input.
 """
 
 from __future__ import annotations
 
 import enum
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from cubix_mission.errors import SolverError
 
-__all__ = ["TensionStatus", "TensionSolution", "TensionSolver", "default_weight"]
+__all__ = [
+    "TensionStatus",
+    "TensionSolution",
+    "TensionSolver",
+    "default_weight",
+    "solve_box_qp",
+    "classify_tensions",
+    "tension_qp_kernel",
+    "qp_work_size",
+]
 
 Array = NDArray[np.float64]
 
@@ -59,6 +108,26 @@ DEFAULT_CHAR_LENGTH = 0.13
 #: A residual below these is "realised" [N, N m].
 RESIDUAL_FORCE_TOL = 0.05
 RESIDUAL_MOMENT_TOL = 0.005
+#: Iteration cap of the compiled active-set method (it needs 1-3 warm-started).
+DEFAULT_QP_MAX_ITER = 100
+
+# Status codes of the compiled functions (index into _STATUSES).
+STATUS_OPTIMAL = 0
+STATUS_UNREACHABLE = 1
+STATUS_INACCURATE = 2
+STATUS_FAILED = 3  #: the compiled QP did not converge: solve otherwise (OSQP)
+STATUS_BAD_INPUT = 4  #: non-finite W or wrench
+# Negative returns of solve_box_qp.
+QP_MAX_ITER_REACHED = -1
+QP_NUMERICAL_ERROR = -2
+
+#: Offsets in ``qp_params``: the Lambda diagonal, the iteration cap, then f_min, f_max.
+QP_WEIGHT = 0
+QP_MAX_ITER = 6
+QP_BOUNDS = 7
+
+#: Solver names reported in :attr:`TensionSolution.solver`, by code.
+SOLVER_NAMES = ("active_set", "osqp", "quadprog")
 
 
 class TensionStatus(enum.Enum):
@@ -67,6 +136,9 @@ class TensionStatus(enum.Enum):
     OPTIMAL = "optimal"  #: solved; the wrench is realised within tolerance
     UNREACHABLE = "unreachable"  #: solved; best tensions leave a residual wrench
     INACCURATE = "inaccurate"  #: OSQP stopped early (iterations / time); best effort
+
+
+_STATUSES = (TensionStatus.OPTIMAL, TensionStatus.UNREACHABLE, TensionStatus.INACCURATE)
 
 
 @dataclass
@@ -80,8 +152,12 @@ class TensionSolution:
         saturated_low: (m,) bool, tension on ``f_min``.
         saturated_high: (m,) bool, tension on ``f_max``.
         status: :class:`TensionStatus`.
-        solve_time: wall time of the OSQP solve [s].
-        iterations: ADMM iterations.
+        solve_time: wall time of the solve [s] (for the fused controller kernel:
+            of the whole kernel call).
+        iterations: active-set or ADMM iterations.
+        solver: the method that produced the tensions: ``"active_set"``,
+            ``"osqp"`` (also when the active-set method fell back to it) or
+            ``"quadprog"``.
     """
 
     tensions: Array
@@ -92,22 +168,254 @@ class TensionSolution:
     status: TensionStatus
     solve_time: float
     iterations: int
+    solver: str
 
     @property
     def residual_force(self) -> float:
         """Norm of the force part of the residual [N]."""
-        return float(np.linalg.norm(self.residual[:3]))
+        r = self.residual
+        return math.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
 
     @property
     def residual_moment(self) -> float:
         """Norm of the moment part of the residual [N m]."""
-        return float(np.linalg.norm(self.residual[3:]))
+        r = self.residual
+        return math.sqrt(r[3] * r[3] + r[4] * r[4] + r[5] * r[5])
 
 
 def default_weight(lam: float = DEFAULT_LAMBDA, char_length: float = DEFAULT_CHAR_LENGTH) -> Array:
     """Diagonal of the default Lambda: ``lam * (1, 1, 1, 1/L_c^2, 1/L_c^2, 1/L_c^2)``."""
     m = lam / char_length**2
     return np.array([lam, lam, lam, m, m, m])
+
+
+def qp_work_size(num_wires: int) -> int:
+    """Length of the float64 scratch array of :func:`solve_box_qp` for ``num_wires``."""
+    return 2 * num_wires * num_wires + 2 * num_wires
+
+
+# -- compiled core ---------------------------------------------------------------------------
+@njit(cache=True)
+def solve_box_qp(W, wrench, weight, f_min, f_max, tensions, active, work, max_iter):  # noqa: PLR0912
+    """Primal active-set method for ``min f^T H f - 2 c^T f``, ``f_min <= f <= f_max``
+    with ``H = I + W^T diag(weight) W`` and ``c = W^T diag(weight) wrench``.
+
+    Each iteration solves the equality subproblem of the working set (free
+    tensions, the others on their bound) by Cholesky; if its solution leaves the
+    box, the step stops at the first bound, which joins the working set;
+    otherwise the bound with the most negative multiplier leaves it, or the
+    point is optimal (all multipliers >= 0).
+
+    Args:
+        W: (6, m) wire matrix.
+        wrench: (6,) desired wrench [N, N m].
+        weight: (6,) diagonal of Lambda.
+        f_min: (m,) lower bounds [N].
+        f_max: (m,) upper bounds [N].
+        tensions: (m,) warm start in, solution out [N].
+        active: (m,) working set in/out: -1.0 on f_min, +1.0 on f_max, 0.0 free.
+        work: (2 m^2 + 2 m,) scratch.
+        max_iter: iteration cap.
+
+    Returns:
+        Iterations (>= 1) on success; :data:`QP_MAX_ITER_REACHED` or
+        :data:`QP_NUMERICAL_ERROR` on failure (``tensions`` then feasible, not optimal).
+    """
+    m = W.shape[1]
+    mm = m * m
+    H = work[:mm].reshape((m, m))
+    L = work[mm : 2 * mm].reshape((m, m))
+    c = work[2 * mm : 2 * mm + m]
+    y = work[2 * mm + m : 2 * mm + 2 * m]
+    hmax = 0.0
+    cmax = 0.0
+    for i in range(m):
+        s = 0.0
+        for k in range(6):
+            s += W[k, i] * weight[k] * wrench[k]
+        c[i] = s
+        cmax = max(cmax, abs(s))
+        for j in range(i, m):
+            s = 0.0
+            for k in range(6):
+                s += W[k, i] * weight[k] * W[k, j]
+            H[i, j] = s
+            H[j, i] = s
+            hmax = max(hmax, abs(s))
+        H[i, i] += 1.0
+    fmax = 0.0
+    # Feasible start consistent with the working set.
+    for i in range(m):
+        fmax = max(fmax, abs(f_max[i]))
+        if active[i] < 0.0:
+            tensions[i] = f_min[i]
+        elif active[i] > 0.0:
+            tensions[i] = f_max[i]
+        else:
+            tensions[i] = min(max(tensions[i], f_min[i]), f_max[i])
+    # Multiplier tolerance: ~100 ulp of the gradient's magnitude.
+    tol = 1e-14 * (1.0 + cmax + (1.0 + hmax) * fmax)
+    free = np.empty(m, np.int64)
+    for it in range(1, max_iter + 1):
+        nf = 0
+        for i in range(m):
+            if active[i] == 0.0:
+                free[nf] = i
+                nf += 1
+        if nf > 0:
+            # Subproblem H_FF y = c_F - H_FA f_A; Cholesky of H_FF into L.
+            for a in range(nf):
+                i = free[a]
+                s = c[i]
+                for j in range(m):
+                    if active[j] != 0.0:
+                        s -= H[i, j] * tensions[j]
+                y[a] = s
+                for b in range(a + 1):
+                    L[a, b] = H[i, free[b]]
+            for a in range(nf):
+                for b in range(a + 1):
+                    s = L[a, b]
+                    for k in range(b):
+                        s -= L[a, k] * L[b, k]
+                    if a == b:
+                        if not s > 0.0:  # also catches NaN
+                            return QP_NUMERICAL_ERROR
+                        L[a, a] = math.sqrt(s)
+                    else:
+                        L[a, b] = s / L[b, b]
+            for a in range(nf):
+                s = y[a]
+                for k in range(a):
+                    s -= L[a, k] * y[k]
+                y[a] = s / L[a, a]
+            for a in range(nf - 1, -1, -1):
+                s = y[a]
+                for k in range(a + 1, nf):
+                    s -= L[k, a] * y[k]
+                y[a] = s / L[a, a]
+            # Longest step toward y inside the box.
+            alpha = 1.0
+            block = -1
+            side = 0.0
+            for a in range(nf):
+                i = free[a]
+                d = y[a] - tensions[i]
+                if d < 0.0:
+                    t = (f_min[i] - tensions[i]) / d
+                    if t < alpha:
+                        alpha, block, side = max(t, 0.0), i, -1.0
+                elif d > 0.0:
+                    t = (f_max[i] - tensions[i]) / d
+                    if t < alpha:
+                        alpha, block, side = max(t, 0.0), i, 1.0
+            if block >= 0:
+                for a in range(nf):
+                    i = free[a]
+                    tensions[i] += alpha * (y[a] - tensions[i])
+                    tensions[i] = min(max(tensions[i], f_min[i]), f_max[i])
+                active[block] = side
+                tensions[block] = f_min[block] if side < 0.0 else f_max[block]
+                continue
+            for a in range(nf):
+                tensions[free[a]] = y[a]
+        # Multipliers of the working set: +grad on f_min, -grad on f_max must be >= 0.
+        worst = -tol
+        drop = -1
+        for i in range(m):
+            if active[i] != 0.0:
+                g = -c[i]
+                for j in range(m):
+                    g += H[i, j] * tensions[j]
+                lam = g if active[i] < 0.0 else -g
+                if lam < worst:
+                    worst, drop = lam, i
+        if drop < 0:
+            return it
+        active[drop] = 0.0
+    return QP_MAX_ITER_REACHED
+
+
+@njit(cache=True)
+def classify_tensions(W, wrench, f_min, f_max, tensions, achieved, residual, low, high):
+    """Clip ``tensions`` into the bounds, write ``achieved = W f`` and ``residual =
+    wrench - W f`` [N, N m], the saturation flags ``low`` / ``high`` (m,) bool
+    (within ``1e-6 max(1, f_max)`` of a bound), and return :data:`STATUS_OPTIMAL`
+    if the residual is within :data:`RESIDUAL_FORCE_TOL` / :data:`RESIDUAL_MOMENT_TOL`,
+    else :data:`STATUS_UNREACHABLE`."""
+    m = W.shape[1]
+    for i in range(m):
+        f = min(max(tensions[i], f_min[i]), f_max[i])
+        tensions[i] = f
+        band = 1e-6 * max(1.0, f_max[i])
+        low[i] = f <= f_min[i] + band
+        high[i] = f >= f_max[i] - band
+    rf = 0.0
+    rm = 0.0
+    for k in range(6):
+        s = 0.0
+        for i in range(m):
+            s += W[k, i] * tensions[i]
+        achieved[k] = s
+        r = wrench[k] - s
+        residual[k] = r
+        if k < 3:
+            rf += r * r
+        else:
+            rm += r * r
+    if rf > RESIDUAL_FORCE_TOL**2 or rm > RESIDUAL_MOMENT_TOL**2:
+        return STATUS_UNREACHABLE
+    return STATUS_OPTIMAL
+
+
+@njit(cache=True)
+def tension_qp_kernel(W, wrench, qp_params, tensions, active, achieved, residual, flags, work):
+    """Paper eq. 2 by :func:`solve_box_qp`, then :func:`classify_tensions`.
+
+    Args:
+        W: (6, m) wire matrix.
+        wrench: (6,) [N, N m].
+        qp_params: ``[weight (6), max_iter, f_min (m), f_max (m)]``.
+        tensions: (m,) warm start in, tensions out [N].
+        active: (m,) working set in/out (see :func:`solve_box_qp`).
+        achieved: (6,) out, ``W f``.
+        residual: (6,) out, ``wrench - W f``.
+        flags: (2, m) bool out: on f_min, on f_max.
+        work: (:func:`qp_work_size`,) scratch.
+
+    Returns:
+        ``(status, iterations)``: :data:`STATUS_OPTIMAL`, :data:`STATUS_UNREACHABLE`,
+        :data:`STATUS_FAILED` (no convergence: the working set is cleared, solve
+        otherwise) or :data:`STATUS_BAD_INPUT` (non-finite W or wrench).
+    """
+    m = W.shape[1]
+    for k in range(6):
+        if not math.isfinite(wrench[k]):
+            return STATUS_BAD_INPUT, 0
+        for i in range(m):
+            if not math.isfinite(W[k, i]):
+                return STATUS_BAD_INPUT, 0
+    f_min = qp_params[QP_BOUNDS : QP_BOUNDS + m]
+    f_max = qp_params[QP_BOUNDS + m : QP_BOUNDS + 2 * m]
+    iters = solve_box_qp(
+        W,
+        wrench,
+        qp_params[QP_WEIGHT : QP_WEIGHT + 6],
+        f_min,
+        f_max,
+        tensions,
+        active,
+        work,
+        int(qp_params[QP_MAX_ITER]),
+    )
+    if iters < 0:
+        for i in range(m):
+            active[i] = 0.0
+        return STATUS_FAILED, 0
+    status = classify_tensions(
+        W, wrench, f_min, f_max, tensions, achieved, residual, flags[0], flags[1]
+    )
+    return status, iters
 
 
 class TensionSolver:
@@ -121,13 +429,11 @@ class TensionSolver:
             :func:`default_weight`.
         eps: OSQP absolute and relative tolerance.
         max_iter: OSQP iteration cap.
-        method: ``"osqp"`` (default, the reference) or ``"quadprog"``: the
-            Goldfarb-Idnani dual active-set method on eq. 2 in its original
-            dense form ``min f^T (I + W^T Lambda W) f - 2 w^T Lambda W f``.
-            Both are exact (tests agree to 1e-9 N); quadprog is about 3x faster
-            for m = 8 because OSQP must refactor its KKT matrix whenever W
-            changes. If quadprog reports a numerical failure the tick falls
-            back to OSQP (counted in :attr:`fallbacks`).
+        method: ``"active_set"`` (default, compiled, warm-started; falls back to
+            OSQP if it does not converge), ``"osqp"`` (the reference) or
+            ``"quadprog"`` (falls back to OSQP on a numerical failure). See the
+            module docstring. Fallbacks are counted in :attr:`fallbacks`.
+        active_set_max_iter: iteration cap of the active-set method.
 
     Raises:
         ValueError: bad sizes, non-finite or inconsistent bounds, bad weight.
@@ -142,16 +448,31 @@ class TensionSolver:
         *,
         eps: float = 1e-7,
         max_iter: int = 4000,
-        method: str = "osqp",
+        method: str = "active_set",
+        active_set_max_iter: int = DEFAULT_QP_MAX_ITER,
     ) -> None:
-        if method not in ("osqp", "quadprog"):
-            raise ValueError(f"method must be 'osqp' or 'quadprog', got {method!r}")
+        if method not in SOLVER_NAMES:
+            raise ValueError(f"method must be 'active_set', 'osqp' or 'quadprog', got {method!r}")
         if not isinstance(num_wires, int | np.integer) or not 1 <= num_wires <= 16:
             raise ValueError(f"num_wires must be an integer from 1 to 16, got {num_wires!r}")
+        if not isinstance(active_set_max_iter, int | np.integer) or active_set_max_iter < 1:
+            raise ValueError(
+                f"active_set_max_iter must be a positive integer, got {active_set_max_iter!r}"
+            )
         m = int(num_wires)
         self.num_wires = m
-        self.f_min, self.f_max = self._bounds(f_min, f_max)
+        self.method = method
+        self.fallbacks = 0
         self.weight = self._weight(weight)
+        # Compiled method: constants, warm start (tensions, working set), scratch.
+        self.qp_params = np.zeros(QP_BOUNDS + 2 * m)
+        self.qp_params[QP_WEIGHT : QP_WEIGHT + 6] = self.weight
+        self.qp_params[QP_MAX_ITER] = active_set_max_iter
+        self.warm_tensions = np.zeros(m)
+        self.warm_active = np.zeros(m)
+        self.work = np.zeros(qp_work_size(m))
+        self.f_min, self.f_max = self._bounds(f_min, f_max)
+        self._store_bounds()
         self._eps = eps
         self._max_iter = max_iter
 
@@ -191,12 +512,9 @@ class TensionSolver:
             scaling=10,
             adaptive_rho=True,
         )
-        self.method = method
-        self.fallbacks = 0
         self._G = np.empty((m, m))
         self._C = np.hstack([np.eye(m), -np.eye(m)])
         self._b = np.concatenate([self.f_min, -self.f_max])
-        self._saturation_bands()
         # Fast path: the compiled solver object (public API adds per-call
         # bookkeeping for derivatives that we do not use).
         self._core = getattr(self._solver, "_solver", None)
@@ -233,18 +551,19 @@ class TensionSolver:
             )
         return w
 
+    def _store_bounds(self) -> None:
+        m = self.num_wires
+        self.qp_params[QP_BOUNDS : QP_BOUNDS + m] = self.f_min
+        self.qp_params[QP_BOUNDS + m :] = self.f_max
+        np.clip(self.warm_tensions, self.f_min, self.f_max, out=self.warm_tensions)
+
     def set_bounds(self, f_min: ArrayLike, f_max: ArrayLike) -> None:
         """Change the tension bounds (validated; OSQP keeps old data on bad input)."""
         self.f_min, self.f_max = self._bounds(f_min, f_max)
+        self._store_bounds()
         self._l[6:] = self.f_min
         self._u[6:] = self.f_max
         self._b = np.concatenate([self.f_min, -self.f_max])
-        self._saturation_bands()
-
-    def _saturation_bands(self) -> None:
-        tol = 1e-6 * np.maximum(1.0, self.f_max)
-        self._low_at = self.f_min + tol
-        self._high_at = self.f_max - tol
 
     # -- solve ---------------------------------------------------------------
     def solve(self, W: ArrayLike, wrench: ArrayLike) -> TensionSolution:
@@ -255,8 +574,8 @@ class TensionSolver:
             wrench: (6,) desired wrench on the body [N, N m], world frame.
 
         Returns:
-            :class:`TensionSolution`; an unreachable wrench is reported in its
-            ``status`` and ``residual``, never raised.
+            :class:`TensionSolution` with fresh arrays; an unreachable wrench is
+            reported in its ``status`` and ``residual``, never raised.
 
         Raises:
             ValueError: wrong shapes or non-finite input.
@@ -264,19 +583,65 @@ class TensionSolver:
                 cannot happen for valid input.
         """
         m = self.num_wires
-        W = np.asarray(W, dtype=float)
-        w = np.asarray(wrench, dtype=float)
+        W = np.ascontiguousarray(W, dtype=np.float64)
+        w = np.ascontiguousarray(wrench, dtype=np.float64)
         if W.shape != (6, m):
             raise ValueError(f"W must have shape (6, {m}), got {W.shape}")
         if w.shape != (6,):
             raise ValueError(f"wrench must have shape (6,), got {w.shape}")
+        if self.method == "active_set":
+            achieved, residual = np.empty(6), np.empty(6)
+            flags = np.empty((2, m), dtype=np.bool_)
+            t0 = time.perf_counter()
+            status, iters = tension_qp_kernel(
+                W,
+                w,
+                self.qp_params,
+                self.warm_tensions,
+                self.warm_active,
+                achieved,
+                residual,
+                flags,
+                self.work,
+            )
+            solve_time = time.perf_counter() - t0
+            if status < STATUS_FAILED:
+                return TensionSolution(
+                    self.warm_tensions.copy(),
+                    achieved,
+                    residual,
+                    flags[0],
+                    flags[1],
+                    _STATUSES[status],
+                    solve_time,
+                    iters,
+                    "active_set",
+                )
+            if status == STATUS_BAD_INPUT:
+                raise ValueError("W and wrench must be finite (got NaN or inf)")
+            self.fallbacks += 1
+            sol = self.solve_osqp(W, w)
+            self.warm_start_from(sol)
+            return sol
         if not (np.isfinite(W).all() and np.isfinite(w).all()):
             raise ValueError("W and wrench must be finite (got NaN or inf)")
-
         if self.method == "quadprog":
             sol = self._solve_quadprog(W, w)
             if sol is not None:
                 return sol
+            self.fallbacks += 1
+        return self.solve_osqp(W, w)
+
+    def warm_start_from(self, sol: TensionSolution) -> None:
+        """Seed the active-set method's warm start with a solution (e.g. OSQP's)."""
+        self.warm_tensions[:] = sol.tensions
+        self.warm_active[:] = 0.0
+        self.warm_active[sol.saturated_low] = -1.0
+        self.warm_active[sol.saturated_high] = 1.0
+
+    def solve_osqp(self, W: Array, w: Array) -> TensionSolution:
+        """OSQP on eq. 2 for validated, contiguous float64 ``W`` (6, m) and ``w`` (6,)
+        (the reference and the fallback of the other methods)."""
         self._Ax[self._w_idx] = W.ravel(order="F")
         self._l[:6] = w
         self._u[:6] = w
@@ -293,7 +658,22 @@ class TensionSolver:
             res = self._solver.solve(raise_error=False)
             x, status_val, iters = res.x, res.info.status_val, res.info.iter
         solve_time = time.perf_counter() - t0
-        return self._solution(W, w, x, int(status_val), int(iters), solve_time)
+        S = osqp.SolverStatus
+        status_val = int(status_val)
+        if status_val not in (
+            S.OSQP_SOLVED,
+            S.OSQP_SOLVED_INACCURATE,
+            S.OSQP_MAX_ITER_REACHED,
+            S.OSQP_TIME_LIMIT_REACHED,
+        ):
+            raise SolverError(
+                f"OSQP failed with status {S(status_val).name} on a box-bounded QP; "
+                f"W={W.tolist()}, wrench={w.tolist()}"
+            )
+        sol = self._solution(W, w, x, int(iters), solve_time, "osqp")
+        if status_val != S.OSQP_SOLVED:
+            sol.status = TensionStatus.INACCURATE
+        return sol
 
     def _solve_quadprog(self, W: Array, w: Array) -> TensionSolution | None:
         import quadprog
@@ -306,36 +686,18 @@ class TensionSolver:
         try:
             x, _, _, (iters, _), _, _ = quadprog.solve_qp(G, WL @ w, self._C, self._b)
         except ValueError:
-            self.fallbacks += 1
             return None
         solve_time = time.perf_counter() - t0
-        return self._solution(W, w, x, int(osqp.SolverStatus.OSQP_SOLVED), int(iters), solve_time)
+        return self._solution(W, w, x, int(iters), solve_time, "quadprog")
 
-    def _solution(self, W, w, x, status_val, iters, solve_time) -> TensionSolution:
-        S = osqp.SolverStatus
-        if status_val in (
-            S.OSQP_SOLVED,
-            S.OSQP_SOLVED_INACCURATE,
-            S.OSQP_MAX_ITER_REACHED,
-            S.OSQP_TIME_LIMIT_REACHED,
-        ):
-            accurate = status_val == S.OSQP_SOLVED
-        else:
-            raise SolverError(
-                f"OSQP failed with status {S(status_val).name} on a box-bounded QP; "
-                f"W={W.tolist()}, wrench={w.tolist()}"
-            )
+    def _solution(self, W, w, x, iters, solve_time, solver) -> TensionSolution:
         m = self.num_wires
-        f = np.minimum(np.maximum(x[:m], self.f_min), self.f_max)
-        achieved = W @ f
-        residual = w - achieved
-        low = f <= self._low_at
-        high = f >= self._high_at
-        rf, rm = residual[:3], residual[3:]
-        if not accurate:
-            status = TensionStatus.INACCURATE
-        elif rf @ rf > RESIDUAL_FORCE_TOL**2 or rm @ rm > RESIDUAL_MOMENT_TOL**2:
-            status = TensionStatus.UNREACHABLE
-        else:
-            status = TensionStatus.OPTIMAL
-        return TensionSolution(f, achieved, residual, low, high, status, solve_time, iters)
+        f = np.array(x[:m], dtype=np.float64)
+        achieved, residual = np.empty(6), np.empty(6)
+        flags = np.empty((2, m), dtype=np.bool_)
+        status = classify_tensions(
+            W, w, self.f_min, self.f_max, f, achieved, residual, flags[0], flags[1]
+        )
+        return TensionSolution(
+            f, achieved, residual, flags[0], flags[1], _STATUSES[status], solve_time, iters, solver
+        )

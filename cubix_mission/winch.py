@@ -20,18 +20,52 @@ rest. The motor current is then paper eq. 3::
     i = r / (mu_p mu_G G K_t) * f_final
 
 clamped to the driver's current limit, and the clamp is reported.
+
+**Compiled functions** (numba, arrays and scalars only, callable from other
+``@njit`` code, see :mod:`cubix_mission.control_kernels`). ``winch_params`` is a
+float64 array of :data:`NUM_WINCH_PARAMS` entries at the ``WP_*`` offsets:
+``m_eq`` [kg], ``F_c`` [N], ``b`` [N s/m], ``v_eps`` [m/s], the drum damping
+about the reference wire speed [N s/m], the eq. 3 factor [A/N], the current
+limit [A], and two 0/1 switches (inertia term, friction terms).
+
+- ``compensate_tensions(winch_params, f_ref, wire_speeds, wire_accelerations_ref,
+  wire_speeds_ref, f_final)``: all (m,), writes ``f_final`` [N].
+- ``currents_from_tensions(winch_params, f_final, currents, clamped)``: writes
+  the clamped eq. 3 currents [A] and the (m,) bool clamp flags.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from cubix_mission.robot import WinchParams
 
-__all__ = ["WinchCompensator", "current_from_tension", "tension_from_current"]
+__all__ = [
+    "WinchCompensator",
+    "current_from_tension",
+    "tension_from_current",
+    "compensate_tensions",
+    "currents_from_tensions",
+    "winch_params_from",
+]
 
 Array = NDArray[np.float64]
+
+# Offsets in ``winch_params``.
+WP_INERTIA = 0  #: m_eq [kg]
+WP_COULOMB = 1  #: F_c [N]
+WP_VISCOUS = 2  #: b [N s/m]
+WP_VELOCITY_EPSILON = 3  #: smoothing band of sgn [m/s]
+WP_DAMPING = 4  #: drum damping about the reference wire speed [N s/m]
+WP_AMPS_PER_NEWTON = 5  #: eq. 3 factor [A/N]
+WP_CURRENT_LIMIT = 6  #: [A]
+WP_USE_INERTIA = 7  #: 1.0 applies the inertia term
+WP_USE_FRICTION = 8  #: 1.0 applies the friction terms
+NUM_WINCH_PARAMS = 9
 
 
 def current_from_tension(winch: WinchParams, tension: float | Array) -> float | Array:
@@ -44,8 +78,69 @@ def tension_from_current(winch: WinchParams, current: float | Array) -> float | 
     return np.asarray(current) / winch.amps_per_newton
 
 
+def winch_params_from(
+    winch: WinchParams,
+    out: Array,
+    *,
+    velocity_epsilon: float,
+    inertia: bool,
+    friction: bool,
+    damping: float,
+) -> Array:
+    """Fill ``out`` (:data:`NUM_WINCH_PARAMS`,) with the compiled functions' constants."""
+    out[WP_INERTIA] = winch.inertia_at_wire
+    out[WP_COULOMB] = winch.friction_coulomb
+    out[WP_VISCOUS] = winch.friction_viscous
+    out[WP_VELOCITY_EPSILON] = velocity_epsilon
+    out[WP_DAMPING] = damping
+    out[WP_AMPS_PER_NEWTON] = winch.amps_per_newton
+    out[WP_CURRENT_LIMIT] = winch.current_limit
+    out[WP_USE_INERTIA] = float(inertia)
+    out[WP_USE_FRICTION] = float(friction)
+    return out
+
+
+@njit(cache=True)
+def compensate_tensions(
+    winch_params, f_ref, wire_speeds, wire_accelerations_ref, wire_speeds_ref, f_final
+):
+    """``f_final = f_ref - m_eq l_ddot_ref - F_c tanh(l_dot / v_eps) - b l_dot
+    + damping (l_dot - l_dot_ref)`` [N], all (m,)."""
+    m_eq = winch_params[WP_INERTIA] if winch_params[WP_USE_INERTIA] != 0.0 else 0.0
+    use_friction = winch_params[WP_USE_FRICTION] != 0.0
+    fc = winch_params[WP_COULOMB]
+    b = winch_params[WP_VISCOUS]
+    v_eps = winch_params[WP_VELOCITY_EPSILON]
+    damping = winch_params[WP_DAMPING]
+    for i in range(f_ref.shape[0]):
+        v = wire_speeds[i]
+        f = f_ref[i] - m_eq * wire_accelerations_ref[i]
+        if use_friction:
+            f -= fc * math.tanh(v / v_eps) + b * v
+        # Drum damping about the reference wire speed: a slack wire whose drum races
+        # to catch up is not snapped taut; the drum-on-wire mode (m_eq on EA/L,
+        # ~10-20 Hz) gets the damping the open-loop current drive lacks.
+        f += damping * (v - wire_speeds_ref[i])
+        f_final[i] = f
+
+
+@njit(cache=True)
+def currents_from_tensions(winch_params, f_final, currents, clamped):
+    """Eq. 3 currents [A] of ``f_final`` [N], clamped to +-limit, with (m,) clamp flags."""
+    k = winch_params[WP_AMPS_PER_NEWTON]
+    lim = winch_params[WP_CURRENT_LIMIT]
+    for i in range(f_final.shape[0]):
+        c = k * f_final[i]
+        clamped[i] = abs(c) > lim
+        currents[i] = min(max(c, -lim), lim)
+
+
 class WinchCompensator:
     """Inertia and friction compensation, then currents, for ``m`` winches.
+
+    Holds the constants of :func:`compensate_tensions` / :func:`currents_from_tensions`
+    in :attr:`params`; a controller passes a view into its own kernel parameters as
+    ``params`` so that changing :attr:`damping` here changes its kernel.
 
     Args:
         winch: the winch parameters (the controller's model of them).
@@ -53,6 +148,8 @@ class WinchCompensator:
         velocity_epsilon: smoothing band of the Coulomb term [m/s].
         inertia: apply the inertia term.
         friction: apply the friction terms.
+        damping: drum damping about the reference wire speed [N s/m].
+        params: optional (:data:`NUM_WINCH_PARAMS`,) float64 array to hold the constants.
     """
 
     def __init__(
@@ -64,16 +161,56 @@ class WinchCompensator:
         inertia: bool = True,
         friction: bool = True,
         damping: float = 0.0,
+        params: Array | None = None,
     ) -> None:
+        if not velocity_epsilon > 0.0:
+            raise ValueError(f"velocity_epsilon must be > 0 m/s, got {velocity_epsilon!r}")
         self.winch = winch
         self.num_wires = num_wires
-        self.velocity_epsilon = velocity_epsilon
-        self.inertia = inertia
-        self.friction = friction
-        self.damping = damping
+        self.params = np.zeros(NUM_WINCH_PARAMS) if params is None else params
+        winch_params_from(
+            winch,
+            self.params,
+            velocity_epsilon=velocity_epsilon,
+            inertia=inertia,
+            friction=friction,
+            damping=damping,
+        )
         self.final = np.zeros(num_wires)
         self.currents = np.zeros(num_wires)
         self.clamped = np.zeros(num_wires, dtype=bool)
+        self._zeros = np.zeros(num_wires)
+
+    @property
+    def damping(self) -> float:
+        """Drum damping about the reference wire speed [N s/m]."""
+        return float(self.params[WP_DAMPING])
+
+    @damping.setter
+    def damping(self, value: float) -> None:
+        if not (math.isfinite(value) and value >= 0.0):
+            raise ValueError(f"damping must be finite and >= 0 N s/m, got {value!r}")
+        self.params[WP_DAMPING] = value
+
+    @property
+    def velocity_epsilon(self) -> float:
+        return float(self.params[WP_VELOCITY_EPSILON])
+
+    @property
+    def inertia(self) -> bool:
+        return bool(self.params[WP_USE_INERTIA])
+
+    @property
+    def friction(self) -> bool:
+        return bool(self.params[WP_USE_FRICTION])
+
+    def _vector(self, x: Array | None) -> Array:
+        if x is None:
+            return self._zeros
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        if x.shape != (self.num_wires,):
+            raise ValueError(f"expected {self.num_wires} values, got shape {x.shape}")
+        return x
 
     def compensate(
         self,
@@ -83,26 +220,20 @@ class WinchCompensator:
         wire_speeds_ref: Array | None = None,
     ) -> Array:
         """``f_final`` [N] (stored in :attr:`final`) from the reference tensions [N],
-        measured wire speeds [m/s] and reference wire accelerations [m/s^2]."""
-        w = self.winch
-        np.copyto(self.final, f_ref)
-        if self.inertia and wire_accelerations_ref is not None:
-            self.final -= w.inertia_at_wire * wire_accelerations_ref
-        if self.friction:
-            self.final -= w.friction_coulomb * np.tanh(wire_speeds / self.velocity_epsilon)
-            self.final -= w.friction_viscous * wire_speeds
-        if self.damping and wire_speeds_ref is not None:
-            # Drum damping about the reference wire speed: a slack wire whose drum races
-            # to catch up is not snapped taut; the drum-on-wire mode (m_eq on EA/L,
-            # ~10-20 Hz) gets the damping the open-loop current drive lacks.
-            self.final += self.damping * (wire_speeds - wire_speeds_ref)
+        measured wire speeds [m/s], reference wire accelerations [m/s^2] (None: no
+        inertia term) and reference wire speeds [m/s] (None: zero)."""
+        compensate_tensions(
+            self.params,
+            self._vector(f_ref),
+            self._vector(wire_speeds),
+            self._vector(wire_accelerations_ref),
+            self._vector(wire_speeds_ref),
+            self.final,
+        )
         return self.final
 
     def currents_from(self, f_final: Array) -> Array:
         """Eq. 3 currents [A] clamped to +-current_limit (stored in :attr:`currents`,
         clamp flags in :attr:`clamped`)."""
-        lim = self.winch.current_limit
-        np.multiply(f_final, self.winch.amps_per_newton, out=self.currents)
-        np.greater(np.abs(self.currents), lim, out=self.clamped)
-        np.clip(self.currents, -lim, lim, out=self.currents)
+        currents_from_tensions(self.params, self._vector(f_final), self.currents, self.clamped)
         return self.currents
