@@ -7,13 +7,27 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from cubix_mission.environment import Environment
 from cubix_mission.interfaces import WinchCommand, WinchMode
 from cubix_mission.spatial import log_so3, matrix_from_quat_xyzw
 from sim import SimRobot, SimWorld
 from sim.body import GRAVITY
-from sim.sensors import STREAM_CURRENT, Encoders, Odometry, OdometryConfig, sensor_rng
+from sim.sensors import (
+    STREAM_CURRENT,
+    STREAM_ODOMETRY,
+    CurrentSensor,
+    Encoders,
+    NoiseBlock,
+    Odometry,
+    OdometryConfig,
+    current_measure,
+    odometry_deliver,
+    odometry_sample,
+    sensor_rng,
+)
+from sim.wires import SimError
 from tests.sim.conftest import FRAME_CORNERS
 
 
@@ -160,3 +174,179 @@ def test_sensor_streams_are_independent(robot, empty_env):
     np.testing.assert_array_equal(
         SimWorld(robot, empty_env, seed=5).current_sensor.measure(currents), expected
     )
+
+
+# ---------------------------------------------------------------- compiled sensor path
+
+
+def _odometry(config: OdometryConfig, seed: int = 9, block: int | None = None) -> Odometry:
+    odometry = Odometry(config, CAMERA_MOUNT, np.eye(4), sensor_rng(seed, STREAM_ODOMETRY))
+    if block is not None:
+        odometry.noise = NoiseBlock(odometry.rng, block)
+    return odometry
+
+
+CAMERA_MOUNT = np.eye(4)
+CAMERA_MOUNT[:3, 3] = (0.02, -0.01, 0.14)
+
+
+def _readings(odometry: Odometry, n: int) -> np.ndarray:
+    """``n`` samples of a spinning, moving body, each read as soon as it is available."""
+    out = []
+    for k in range(n):
+        t = k * 0.005
+        R = matrix_from_quat_xyzw([0.0, 0.0, math.sin(0.3 * t), math.cos(0.3 * t)])
+        odometry.sample(t, R, np.array([0.1 * t, 0.0, 0.5]), np.array([0.1, 0, 0]),
+                        np.array([0, 0, 0.6]), delayed=False)  # fmt: skip
+        assert odometry.poll(t) == k + 1
+        out.append(odometry.latest_array.copy())
+    return np.array(out)
+
+
+def test_odometry_readings_are_deterministic_whatever_the_noise_block_size():
+    config = OdometryConfig()
+    a = _readings(_odometry(config), 600)
+    b = _readings(_odometry(config), 600)
+    c = _readings(_odometry(config, block=16 * 7 + 5), 600)  # refills mid-sample-boundary
+    d = _readings(_odometry(config, seed=10), 600)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(a, c)
+    assert not np.any(a[:, 11:20] == d[:, 11:20])
+
+
+def test_odometry_noise_follows_the_documented_stream_order():
+    """At rest at the odom origin, no drift: the sample is the scaled normals 7:16 of each
+    consecutive 16 of the stream (rotation noise 4:7 checked through its log)."""
+    config = OdometryConfig(position_drift=0.0, yaw_drift=0.0)
+    odometry = Odometry(config, np.eye(4), np.eye(4), sensor_rng(2, STREAM_ODOMETRY))
+    normals = sensor_rng(2, STREAM_ODOMETRY).standard_normal(16 * 300).reshape(300, 16)
+    zeros = np.zeros(3)
+    for k in range(300):
+        odometry.sample(k * 0.005, np.eye(3), zeros, zeros, zeros, delayed=False)
+        odometry.poll(k * 0.005)
+        s, n = odometry.latest_array, normals[k]
+        np.testing.assert_array_equal(s[11:14], config.position_noise * n[7:10])
+        np.testing.assert_array_equal(s[14:17], config.linear_velocity_noise * n[10:13])
+        np.testing.assert_array_equal(s[17:20], config.angular_velocity_noise * n[13:16])
+        rotation_noise = log_so3(s[2:11].reshape(3, 3))
+        np.testing.assert_allclose(rotation_noise, config.rotation_noise * n[4:7], atol=1e-15)
+
+
+def test_odometry_velocity_noise_and_current_noise_have_the_configured_spread():
+    """Fixed seeds, 8000 samples: std within 3 % (the sampling error is ~0.8 %), mean ~0."""
+    config = OdometryConfig(position_drift=0.0, yaw_drift=0.0)
+    a = _readings(_odometry(config, seed=21), 8000)
+    clean = _readings(_odometry(config.noiseless(), seed=21), 8000)
+    error = a - clean
+    np.testing.assert_allclose(np.std(error[:, 14:17], axis=0), 0.005, rtol=0.03)
+    np.testing.assert_allclose(np.std(error[:, 17:20], axis=0), 0.01, rtol=0.03)
+    assert np.all(np.abs(np.mean(error[:, 14:20], axis=0)) < 4 * 0.01 / math.sqrt(8000))
+    sensor = CurrentSensor(0.02, sensor_rng(21, STREAM_CURRENT))
+    currents = np.linspace(-1.0, 2.0, 8)
+    noise = np.array([sensor.measure(currents) - currents for _ in range(1000)])
+    np.testing.assert_allclose(np.std(noise, axis=0), 0.02, rtol=0.1)  # 1000 per winch
+    assert np.std(noise) == pytest.approx(0.02, rel=0.03)
+    assert abs(np.mean(noise)) < 4 * 0.02 / math.sqrt(8000)
+
+
+def test_current_noise_is_the_stream_in_order_across_block_refills():
+    sensor = CurrentSensor(0.01, sensor_rng(4, STREAM_CURRENT))
+    sensor.block = NoiseBlock(sensor.rng, 13)  # refills inside a reading
+    stream = 0.01 * sensor_rng(4, STREAM_CURRENT).standard_normal(8 * 50).reshape(50, 8)
+    for k in range(50):
+        np.testing.assert_array_equal(sensor.measure(np.zeros(8)), stream[k])
+
+
+def test_encoders_match_the_closed_form_exactly(robot):
+    """lengths = floor(L0 / r) r and rates = (floor(L0 / r) - floor(L0_prev / r)) r / dt."""
+    enc = Encoders(robot.winch, 4096)
+    r = enc.resolution
+    rng = np.random.default_rng(1)
+    L0 = np.concatenate([rng.uniform(0.0, 6.0, 50), np.arange(5) * r, [-2.5 * r]])
+    L0_prev = L0 - rng.uniform(-3e-4, 3e-4, L0.shape)
+    lengths, rates = enc.measure(L0, L0_prev, 0.001)
+    np.testing.assert_array_equal(lengths, np.floor(L0 / r) * r)
+    np.testing.assert_array_equal(rates, (np.floor(L0 / r) - np.floor(L0_prev / r)) * (r / 0.001))
+    np.testing.assert_array_equal(lengths[50:], np.r_[np.arange(5), -3.0] * r)
+
+
+def test_latency_queue_delivers_the_newest_available_sample_once():
+    config = OdometryConfig(latency=0.012).noiseless()
+    odometry = _odometry(config)
+    zeros = np.zeros(3)
+    assert odometry.latest(0.0) is None and odometry.poll(1.0) == 0
+    for k in range(4):
+        odometry.sample(k * 0.005, np.eye(3), np.array([k, 0.0, 0.0]), zeros, zeros)
+    assert odometry.latest(0.0119) is None
+    first = odometry.latest(0.012)
+    assert first.t == 0.0 and odometry.latest(0.0169) is first  # same object until a new one
+    assert odometry.latest(0.022).t == 0.01  # two became available: the newest
+    assert odometry.poll(0.03) == 4 and odometry.latest_array[0] == 0.015
+    # never read: the ring keeps the newest samples, the oldest are dropped
+    for k in range(4, 100):
+        odometry.sample(k * 0.005, np.eye(3), np.array([k, 0.0, 0.0]), zeros, zeros)
+    assert odometry.latest(10.0).t == pytest.approx(99 * 0.005)
+    assert odometry.latest_array[11] == pytest.approx(99 + 0.02)  # camera 2 cm ahead (x)
+    assert odometry.poll(10.0) < 100  # dropped ones were never delivered
+
+
+@njit
+def _sensor_loop(t0, R, p, v, w, od_params, od_state, noise, cursor, qt, qs, qi, latest,
+                 currents, sigma, cnoise, ccursor, measured):  # fmt: skip
+    """Ten ticks of the sensor kernels, driven from compiled code."""
+    for k in range(10):
+        t = t0 + k * 0.001
+        if k % 5 == 0:
+            odometry_sample(t, R, p, v, w, True, True, od_params, od_state, noise, cursor,
+                            qt, qs, qi)  # fmt: skip
+        odometry_deliver(t, qt, qs, qi, latest)
+        current_measure(currents, sigma, cnoise, ccursor, measured[k])
+
+
+def test_sensor_kernels_run_inside_another_compiled_function():
+    config = OdometryConfig()
+    compiled, python = _odometry(config), _odometry(config)
+    R, p, v, w = np.eye(3), np.array([0.0, 0.0, 0.5]), np.zeros(3), np.array([0, 0, 0.2])
+    currents = np.ones(8)
+    c_sensor = CurrentSensor(0.01, sensor_rng(3, STREAM_CURRENT))
+    p_sensor = CurrentSensor(0.01, sensor_rng(3, STREAM_CURRENT))
+    measured = np.empty((10, 8))
+    for batch in range(5):
+        t0 = batch * 0.01
+        compiled.noise.reserve(2 * 16)  # what the batch will consume
+        c_sensor.block.reserve(10 * 8)
+        _sensor_loop(t0, R, p, v, w, compiled.params, compiled.state, compiled.noise.values,
+                     compiled.noise.cursor, compiled.queue_times, compiled.queue_samples,
+                     compiled.queue_index, compiled.latest_array, currents, 0.01,
+                     c_sensor.block.values, c_sensor.block.cursor, measured)  # fmt: skip
+        for k in range(10):
+            t = t0 + k * 0.001
+            if k % 5 == 0:
+                python.sample(t, R, p, v, w)
+            python.poll(t)
+            np.testing.assert_array_equal(measured[k], p_sensor.measure(currents))
+        np.testing.assert_array_equal(compiled.latest_array, python.latest_array)
+    np.testing.assert_array_equal(compiled.state, python.state)
+    assert compiled.queue_index[2] == python.queue_index[2] == 9
+
+
+def test_well_typed_commands_with_bad_values_are_still_rejected(robot, empty_env):
+    """The compiled fast path of SimRobot.command (float64 currents, int64 modes)."""
+    backend = SimRobot(SimWorld(robot, empty_env))
+    modes = np.full(8, int(WinchMode.CURRENT), dtype=np.int64)
+    bad = np.zeros(8)
+    bad[3] = np.inf
+    with pytest.raises(SimError, match="currents must be finite"):
+        backend.command(WinchCommand(bad, modes))
+    for mode in (-1, 4):
+        with pytest.raises(SimError, match=rf"unknown winch mode\(s\) \[{mode}\]"):
+            backend.command(WinchCommand(np.zeros(8), np.r_[modes[:7], mode]))
+    for payout in (-0.5, math.nan):
+        with pytest.raises(SimError, match="payout_tension must be a finite tension >= 0"):
+            backend.command(WinchCommand(np.zeros(8), modes, payout))
+    good = WinchCommand(np.full(8, 0.25), modes, 3)
+    backend.command(good)
+    winches = backend.world.winches
+    np.testing.assert_array_equal(winches.commanded_currents, good.currents)
+    np.testing.assert_array_equal(winches.modes, modes)
+    assert winches.payout_tension == 3.0
