@@ -19,7 +19,7 @@ from cubix_mission.interfaces import Clock, RobotBackend, RobotState, WinchComma
 from cubix_mission.kinematics import WireLayout
 from cubix_mission.mission.model import Mission, WireSpec
 
-__all__ = ["ControlMode", "Site", "Fault", "RunContext"]
+__all__ = ["ControlMode", "Site", "Fault", "RunContext", "TensionRamp"]
 
 
 class ControlMode(enum.Enum):
@@ -41,6 +41,22 @@ class Site(Protocol):
     def attach_payload(self, name: str, max_distance: float = 0.05) -> None: ...
 
     def release_payload(self) -> str: ...
+
+
+@dataclass(frozen=True)
+class TensionRamp:
+    """A tension target moving linearly from ``start`` to ``end`` [N] over
+    ``duration`` [s] from ``t0`` [s], then held; evaluated at every control tick so
+    the command does not depend on how often the mission layer runs."""
+
+    t0: float
+    duration: float
+    start: float
+    end: float
+
+    def at(self, t: float) -> float:
+        a = 1.0 if self.duration <= 0.0 else min(1.0, max(0.0, (t - self.t0) / self.duration))
+        return (1.0 - a) * self.start + a * self.end
 
 
 @dataclass
@@ -76,8 +92,13 @@ class RunContext:
         self.taut: set[str] = set()
         self.mode = ControlMode.BRAKE
         self.reference: Any = None
+        #: what the reference is sampled from at every control tick (a
+        #: :class:`~cubix_mission.trajectory.Trajectory`), or None for a fixed reference
+        self.reference_source: Any = None
         self.reference_step = ""
         self.tension_targets: dict[str, float] = {}
+        #: wire -> TensionRamp evaluated at every control tick (direct-tension steps)
+        self.tension_ramps: dict[str, TensionRamp] = {}
         self.payload: str | None = None
         self.faults: list[Fault] = []
         self.pending_faults: list[Fault] = []
@@ -179,15 +200,37 @@ class RunContext:
         if self.mode is not ControlMode.TENSION:
             last = self._last_tensions()
             self.tension_targets = {n: last.get(n, self.f_min) for n in self.attached}
+        for name in targets:
+            self.tension_ramps.pop(name, None)
         self.tension_targets.update(targets)
         self.mode = ControlMode.TENSION
 
-    def set_pose_reference(self, reference: Any, step: str) -> None:
+    def set_tension_ramps(self, ramps: dict[str, TensionRamp]) -> None:
+        """Switch to direct tension with targets that move with time (evaluated at
+        every control tick by :meth:`advance_references`)."""
+        self.set_tension_targets({})
+        self.tension_ramps.update(ramps)
+        self.advance_references(self.clock.now())
+
+    def set_pose_reference(self, reference: Any, step: str, source: Any = None) -> None:
+        """Pose control on ``reference``; with ``source`` (a trajectory) the reference is
+        re-sampled from it at every control tick."""
         if self.mode is not ControlMode.POSE and self.pose_controller is not None:
             self.pose_controller.reset()
         self.reference = reference
+        self.reference_source = source
         self.reference_step = step
         self.mode = ControlMode.POSE
+
+    def advance_references(self, t: float) -> None:
+        """The references of the control tick at ``t`` [s]: a trajectory sampled at ``t``,
+        tension ramps evaluated at ``t``."""
+        if self.mode is ControlMode.POSE:
+            if self.reference_source is not None:
+                self.reference = self.reference_source.sample(t)
+        elif self.mode is ControlMode.TENSION and self.tension_ramps:
+            for name, ramp in self.tension_ramps.items():
+                self.tension_targets[name] = ramp.at(t)
 
     def set_tension_damping(self, damping: float) -> float:
         """Set the direct-tension wire-speed damping [N s/m]; returns the previous value."""
@@ -199,6 +242,7 @@ class RunContext:
 
     def brake(self) -> None:
         self.mode = ControlMode.BRAKE
+        self.tension_ramps.clear()
 
     def _last_tensions(self) -> dict[str, float]:
         cmd = self.last_command

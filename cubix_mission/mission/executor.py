@@ -1,9 +1,16 @@
 """Mission executor: sequences the steps, runs the control loop, logs everything.
 
-One tick at the control rate (default 1 kHz): read the backend, update the
-active step, run the safety monitors, compute and send the winch command, log
-(decimated), and ``clock.sleep_until`` the next tick (on the simulator this
-advances physics). Each step has a timeout and an ``on_failure`` policy
+Two rates (docs/architecture.md). The **mission layer** ticks at
+:data:`MISSION_RATE_HZ` (100 Hz): drones' guidance, the active step's
+``update``, the slower safety monitors and the telemetry. Each mission tick
+runs a **control cycle** of ``rate_hz / MISSION_RATE_HZ`` control ticks (10 at
+the default 1 kHz): sample the references at the tick's time (the step's
+trajectory, tension ramps), compute and send the winch command, check the
+per-tick monitors (stale odometry, unrealisable wrench), and
+``clock.sleep_until`` the next tick (on the simulator this advances physics),
+then read the backend. A backend that can run a whole cycle in one compiled
+call (the simulator, ``run_control_cycle``) does; otherwise the executor runs
+the ticks one by one, with the same results. Each step has a timeout and an ``on_failure`` policy
 (abort, continue, retry N times). A stop request (SIGINT/SIGTERM) ends the
 current step and puts the robot in its safe state: all drums braked, which
 holds a suspended robot on its wires and keeps a grounded one in place.
@@ -31,9 +38,21 @@ from cubix_mission.mission.telemetry import Telemetry
 from cubix_mission.spatial import log_so3
 from cubix_mission.tension import TensionStatus
 
-__all__ = ["RunOutcome", "RunResult", "SafetyLimits", "Executor"]
+__all__ = ["MISSION_RATE_HZ", "RunOutcome", "RunResult", "SafetyLimits", "Executor"]
 
 log = logging.getLogger(__name__)
+
+#: Rate of the mission layer: steps, slow monitors, telemetry [Hz].
+MISSION_RATE_HZ = 100.0
+
+
+def control_ticks_per_cycle(rate_hz: float, state_rate_hz: float) -> int:
+    """Control ticks per mission tick: ``rate_hz / 100`` (at least 1), and no more than
+    one cycle per ``/cubix/state`` sample so the log keeps its configured rate."""
+    n = max(1, int(round(rate_hz / MISSION_RATE_HZ)))
+    if state_rate_hz > 0:
+        n = min(n, max(1, int(rate_hz // state_rate_hz)))
+    return n
 
 
 class RunOutcome(enum.Enum):
@@ -119,10 +138,12 @@ class Executor:
         self.limits = limits or SafetyLimits()
         self.dt = 1.0 / mission.control.rate_hz
         self._residual_since: float | None = None
-        self._ticks_since_wire_check = 0
         self._since: dict[str, float] = {}
         self._short_flags = np.zeros(mission.robot.num_winches, dtype=bool)
-        self._wire_check_every = max(1, int(round(mission.control.rate_hz / 100.0)))
+        #: control ticks per mission tick (see the module docstring)
+        self.cycle_ticks = control_ticks_per_cycle(
+            mission.control.rate_hz, mission.log.state_rate_hz
+        )
         self._timing: list[float] = []
 
     def request_stop(self, reason: str) -> None:
@@ -260,22 +281,42 @@ class Executor:
         return status, step.message, t_begin
 
     def _tick(self, step: Step | None) -> Fault | None:
+        """One mission tick: drones, a control cycle, the slow monitors, telemetry."""
         ctx = self.ctx
-        state = ctx.state
-        previous = ctx.last_command  # the command the state just read responded to
         if ctx.drones:
             self._service_drones()
+        fault = self._control_cycle(self.cycle_ticks)
+        slow = self._monitor_slow(ctx.last_command)
+        if slow is not None:
+            ctx.brake()
+            fault = fault or slow
+        if self.telemetry is not None:
+            self.telemetry.tick(ctx, ctx.last_command)
+        return fault
+
+    def _control_cycle(self, n: int) -> Fault | None:
+        """``n`` control ticks; returns the first fault a per-tick monitor raised (the
+        robot is braked from that tick on)."""
+        fault = None
+        for _ in range(n):
+            f = self._control_tick()
+            fault = fault or f
+        return fault
+
+    def _control_tick(self) -> Fault | None:
+        ctx = self.ctx
+        state = ctx.state
+        ctx.advance_references(ctx.clock.now())
         c0 = time.perf_counter()
         cmd = ctx.command(state)
         ctx.last_control_us = (time.perf_counter() - c0) * 1e6
         self._timing.append(ctx.last_control_us)
-        fault = self._monitor(cmd, previous)
+        fault = self._monitor_fast(cmd)
         if fault is not None:
             ctx.brake()
             cmd = WinchCommand.hold(ctx.robot.num_winches)
+            ctx.last_command = cmd
         ctx.backend.command(cmd)
-        if self.telemetry is not None:
-            self.telemetry.tick(ctx, cmd)
         self._next_tick += self.dt
         ctx.clock.sleep_until(self._next_tick)
         ctx.state = ctx.backend.read()
@@ -301,7 +342,9 @@ class Executor:
         self._hold_for(0.5)
 
     # -- monitors ------------------------------------------------------------------------------
-    def _monitor(self, cmd: WinchCommand, previous: WinchCommand | None) -> Fault | None:
+    def _monitor_fast(self, cmd: WinchCommand) -> Fault | None:
+        """The monitors of every control tick: stale odometry under pose control, and a
+        reference wrench the wires cannot realise for ``residual_time``."""
         ctx = self.ctx
         now = ctx.clock.now()
         lim = self.limits
@@ -330,18 +373,23 @@ class Executor:
                     )
             else:
                 self._residual_since = None
-        # The slower monitors run at 100 Hz: their thresholds are tenths of a second.
-        self._ticks_since_wire_check += 1
-        if self._ticks_since_wire_check < self._wire_check_every:
+        return None
+
+    def _monitor_slow(self, cmd: WinchCommand | None) -> Fault | None:
+        """The monitors of the mission rate (their thresholds are tenths of a second):
+        tracking, currents, clamped currents, wire lengths; ``cmd`` is the last command
+        sent, the one the state just read responded to."""
+        ctx = self.ctx
+        if cmd is None:
             return None
-        self._ticks_since_wire_check = 0
+        now = ctx.clock.now()
         fault = (
             self._check_tracking(now)
-            or self._check_currents(previous, now)
+            or self._check_currents(cmd, now)
             or self._check_clamp(cmd, now)
         )
         if fault is None and ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
-            fault = self._check_wire_lengths(state)
+            fault = self._check_wire_lengths(ctx.state)
         return fault
 
     def _persisting(self, key: str, condition: bool, now: float, limit: float) -> bool:

@@ -15,7 +15,7 @@ from abc import ABC, abstractmethod
 import numpy as np
 
 from cubix_mission.errors import CubixError
-from cubix_mission.mission.context import ControlMode, RunContext
+from cubix_mission.mission.context import ControlMode, RunContext, TensionRamp
 from cubix_mission.mission.model import PoseSpec, StepSpec
 from cubix_mission.spatial import log_so3, matrix_from_rpy
 from cubix_mission.trajectory import Pose, Trajectory
@@ -197,12 +197,12 @@ class MoveStep(Step):
             # A new move starts from a fresh integral: contact (setting a payload down)
             # may have wound it up, and the model carries the known loads.
             ctx.pose_controller.reset()
-        ctx.set_pose_reference(self.trajectory.sample(t0), self.spec.name)
+        ctx.set_pose_reference(self.trajectory.sample(t0), self.spec.name, self.trajectory)
 
     def update(self, ctx: RunContext) -> StepStatus:
         now = ctx.clock.now()
         ref = self.trajectory.sample(now)
-        ctx.set_pose_reference(ref, self.spec.name)
+        ctx.set_pose_reference(ref, self.spec.name, self.trajectory)
         p = self.spec.params
         if now < self.end_time + p["settle"]:
             return StepStatus.RUNNING
@@ -220,7 +220,8 @@ class MoveStep(Step):
 
 
 class TensionStep(Step):
-    """Ramp direct tension targets linearly over ``ramp`` seconds, then hold."""
+    """Ramp direct tension targets linearly over ``ramp`` seconds, then hold (the ramp
+    is evaluated at every control tick, :class:`~cubix_mission.mission.context.TensionRamp`)."""
 
     def setup(self, ctx: RunContext) -> None:
         missing = [w for w in self.spec.params["targets"] if w not in ctx.attached]
@@ -230,15 +231,18 @@ class TensionStep(Step):
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         ctx.set_tension_targets({})
-        self._from = dict(ctx.tension_targets)
+        p = self.spec.params
+        start = dict(ctx.tension_targets)
+        ctx.set_tension_ramps(
+            {
+                w: TensionRamp(self.t_start, p["ramp"], start.get(w, f), f)
+                for w, f in p["targets"].items()
+            }
+        )
 
     def update(self, ctx: RunContext) -> StepStatus:
         p = self.spec.params
         t = self.elapsed(ctx)
-        a = 1.0 if p["ramp"] <= 0 else min(1.0, t / p["ramp"])
-        ctx.set_tension_targets(
-            {w: (1 - a) * self._from.get(w, f) + a * f for w, f in p["targets"].items()}
-        )
         if t >= p["ramp"] + p["hold"]:
             return self.succeed()
         return StepStatus.RUNNING
