@@ -24,8 +24,9 @@ right Jacobian of SO(3) (``R^T Rdot = [J_r phidot]x``).
 
 All twists are ``[v; omega]`` (6,) in ``world`` [m/s, rad/s]; accelerations are
 their time derivatives [m/s^2, rad/s^2]. :meth:`Trajectory.sample` is called at
-1 kHz by the control loop: coefficients are precomputed and the rotation math
-is done on plain floats (no scipy, few small numpy calls).
+1 kHz by the control loop: coefficients are precomputed and packed into arrays,
+and the evaluation is the compiled kernel of :mod:`cubix_mission.trajectory_kernel`
+(which a batched control loop calls directly).
 
 The winch speed check :func:`check_wire_speeds` lives in
 :mod:`cubix_mission.wire_speed` and is re-exported here.
@@ -33,7 +34,6 @@ The winch speed check :func:`check_wire_speeds` lives in
 
 from __future__ import annotations
 
-import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -48,6 +48,12 @@ from cubix_mission.spatial import (
     quat_xyzw_from_matrix,
     rpy_from_matrix,
     transform_from,
+)
+from cubix_mission.trajectory_kernel import (
+    REFERENCE_SIZE,
+    SMALL_ANGLE,
+    evaluate_segment,
+    sample_trajectory,
 )
 from cubix_mission.wire_speed import SpeedCheck, check_wire_speeds
 
@@ -64,7 +70,7 @@ __all__ = [
 Array = NDArray[np.float64]
 
 #: Below this angle [rad] the SO(3) coefficient functions use Taylor series.
-_SMALL_ANGLE = 0.1
+_SMALL_ANGLE = SMALL_ANGLE
 
 
 def _vector(name: str, value: ArrayLike | None, size: int) -> Array:
@@ -180,37 +186,6 @@ class Reference:
         return np.concatenate([self.linear_acceleration, self.angular_acceleration])
 
 
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _so3_coefficients(theta: float) -> tuple[float, float, float, float, float, float]:
-    """``sin(t)/t, (1-cos t)/t^2, (t-sin t)/t^3`` and ``a'/t, b'/t`` for ``J_r``, ``Jdot_r``.
-
-    ``J_r = I - a K + b K^2`` with ``a = (1-cos t)/t^2``, ``b = (t-sin t)/t^3``;
-    ``a'(t)/t`` and ``b'(t)/t`` give ``adot = (a'/t)(phi . phidot)``.
-    Returns ``(s, a, b, da_over_t, db_over_t, theta^2)``.
-    """
-    t2 = theta * theta
-    if theta < _SMALL_ANGLE:
-        s = 1.0 - t2 / 6.0 + t2 * t2 / 120.0 - t2**3 / 5040.0
-        a = 0.5 - t2 / 24.0 + t2 * t2 / 720.0 - t2**3 / 40320.0
-        b = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0 - t2**3 / 362880.0
-        da = -1.0 / 12.0 + t2 / 180.0 - t2 * t2 / 6720.0 + t2**3 / 453600.0
-        db = -1.0 / 60.0 + t2 / 1260.0 - t2 * t2 / 60480.0 + t2**3 / 4989600.0
-        return s, a, b, da, db, t2
-    sin_t, cos_t = math.sin(theta), math.cos(theta)
-    t4 = t2 * t2
-    return (
-        sin_t / theta,
-        (1.0 - cos_t) / t2,
-        (theta - sin_t) / (t2 * theta),
-        (theta * sin_t - 2.0 * (1.0 - cos_t)) / t4,
-        (3.0 * sin_t - 2.0 * theta - theta * cos_t) / (t4 * theta),
-        t2,
-    )
-
-
 def inverse_right_jacobian(phi: ArrayLike) -> Array:
     """``J_r^{-1}(phi) = I + K/2 + (1/t^2 - cot(t/2)/(2t)) K^2``, singular only at 2 pi."""
     phi = np.asarray(phi, dtype=float)
@@ -263,7 +238,7 @@ class CubicSegment:
         c2 = (3.0 * (y1 - y0) / T - 2.0 * m0 - m1) / T
         c3 = (2.0 * (y0 - y1) / T + m0 + m1) / (T * T)
         self._coefficients = np.vstack([y0, m0, c2, c3])
-        self._rotation_s = pose_s.rotation
+        self._rotation_s = np.ascontiguousarray(pose_s.rotation, dtype=float)
         self.rotation_angle = float(np.linalg.norm(phi_f))
 
     def time_scaled(self, factor: float) -> CubicSegment:
@@ -280,60 +255,22 @@ class CubicSegment:
 
     def evaluate(self, tau: float, t: float | None = None) -> Reference:
         """Reference at local time ``tau`` [s]; ``t`` labels it (default ``tau``)."""
-        c = self._coefficients
-        y = c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]))
-        yd = c[1] + tau * (2.0 * c[2] + 3.0 * tau * c[3])
-        ydd = 2.0 * c[2] + 6.0 * tau * c[3]
-        phi = (float(y[3]), float(y[4]), float(y[5]))
-        phid = (float(yd[3]), float(yd[4]), float(yd[5]))
-        phidd = (float(ydd[3]), float(ydd[4]), float(ydd[5]))
-        theta = math.sqrt(phi[0] ** 2 + phi[1] ** 2 + phi[2] ** 2)
-        s, a, b, da, db, _ = _so3_coefficients(theta)
-        # exp([phi]) = I + s K + a K^2 (Rodrigues with s = sin t / t, a = (1 - cos t) / t^2).
-        x, yy, z = phi
-        xx, yy2, zz, xy, xz, yz = x * x, yy * yy, z * z, x * yy, x * z, yy * z
-        E = np.array(
-            [
-                [1.0 - a * (yy2 + zz), a * xy - s * z, a * xz + s * yy],
-                [a * xy + s * z, 1.0 - a * (xx + zz), a * yz - s * x],
-                [a * xz - s * yy, a * yz + s * x, 1.0 - a * (xx + yy2)],
-            ]
-        )
-        # omega_body = J_r phid = phid - a (phi x phid) + b phi x (phi x phid)
-        pxd = _cross(phi, phid)
-        ppd = _cross(phi, pxd)
-        omega_b = [phid[k] - a * pxd[k] + b * ppd[k] for k in range(3)]
-        # alpha_body = J_r phidd + Jdot_r phid, with
-        # Jdot_r phid = -(a'/t)(phi.phid)(phi x phid) + (b'/t)(phi.phid) phi x (phi x phid)
-        #               + b phid x (phi x phid)
-        pxdd = _cross(phi, phidd)
-        ppdd = _cross(phi, pxdd)
-        dxp = _cross(phid, pxd)
-        dot = phi[0] * phid[0] + phi[1] * phid[1] + phi[2] * phid[2]
-        alpha_b = [
-            phidd[k]
-            - a * pxdd[k]
-            + b * ppdd[k]
-            - da * dot * pxd[k]
-            + db * dot * ppd[k]
-            + b * dxp[k]
-            for k in range(3)
-        ]
-        R = self._rotation_s @ E
-        return Reference(
-            t=tau if t is None else t,
-            position=y[:3].copy(),
-            rotation=R,
-            linear_velocity=yd[:3].copy(),
-            angular_velocity=R @ omega_b,
-            linear_acceleration=ydd[:3].copy(),
-            angular_acceleration=R @ alpha_b,
-        )
+        out = np.empty(REFERENCE_SIZE)
+        evaluate_segment(self._coefficients, self._rotation_s, float(tau), out)
+        return reference_from_packed(out, tau if t is None else t)
 
 
-def _hold(pose: Pose, t: float) -> Reference:
-    z = np.zeros(3)
-    return Reference(t, pose.position.copy(), pose.rotation.copy(), z, z.copy(), z.copy(), z.copy())
+def reference_from_packed(out: Array, t: float) -> Reference:
+    """A :class:`Reference` from the packed layout of :mod:`cubix_mission.trajectory_kernel`."""
+    return Reference(
+        t=t,
+        position=out[0:3].copy(),
+        rotation=out[3:12].reshape(3, 3).copy(),
+        linear_velocity=out[12:15].copy(),
+        angular_velocity=out[15:18].copy(),
+        linear_acceleration=out[18:21].copy(),
+        angular_acceleration=out[21:24].copy(),
+    )
 
 
 def _segment_weights(poses: Sequence[Pose], length_scale: float) -> Array:
@@ -375,6 +312,21 @@ class Trajectory:
         self.knot_times = [self.start_time]
         for segment in self.segments:
             self.knot_times.append(self.knot_times[-1] + segment.duration)
+        first, last = self.segments[0].pose_s, self.segments[-1].pose_f
+        #: the arrays :func:`~cubix_mission.trajectory_kernel.sample_trajectory` takes:
+        #: knots (K+1,), coefficients (K, 4, 6), start rotations (K, 3, 3), holds (2, 12)
+        self.packed = (
+            np.array(self.knot_times, dtype=float),
+            np.ascontiguousarray(np.stack([seg._coefficients for seg in self.segments])),
+            np.ascontiguousarray(np.stack([seg._rotation_s for seg in self.segments])),
+            np.array(
+                [
+                    np.concatenate([first.position, first.rotation.ravel()]),
+                    np.concatenate([last.position, last.rotation.ravel()]),
+                ],
+                dtype=float,
+            ),
+        )
 
     @classmethod
     def between(
@@ -491,10 +443,7 @@ class Trajectory:
 
     def sample(self, t: float) -> Reference:
         """The reference at absolute time ``t`` [s], clamped (see class docstring)."""
-        knots = self.knot_times
-        if t < knots[0]:
-            return _hold(self.segments[0].pose_s, t)
-        if t > knots[-1]:
-            return _hold(self.segments[-1].pose_f, t)
-        k = min(bisect.bisect_right(knots, t) - 1, len(self.segments) - 1)
-        return self.segments[k].evaluate(t - knots[k], t)
+        out = np.empty(REFERENCE_SIZE)
+        knots, coefficients, rotations, holds = self.packed
+        sample_trajectory(knots, coefficients, rotations, holds, float(t), out)
+        return reference_from_packed(out, t)

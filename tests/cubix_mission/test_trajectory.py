@@ -18,9 +18,9 @@ from cubix_mission.trajectory import (
     CubicSegment,
     Pose,
     Trajectory,
-    _so3_coefficients,
     inverse_right_jacobian,
 )
+from cubix_mission.trajectory_kernel import so3_coefficients
 
 H = 1e-5  # finite-difference step [s]
 
@@ -168,7 +168,7 @@ def test_rest_to_rest_rotation_is_a_geodesic_with_cubic_timing(angle_deg):
 
 
 def test_series_and_closed_forms_agree_at_the_switch():
-    below, above = _so3_coefficients(0.1 - 1e-12), _so3_coefficients(0.1 + 1e-12)
+    below, above = so3_coefficients(0.1 - 1e-12), so3_coefficients(0.1 + 1e-12)
     np.testing.assert_allclose(below, above, rtol=1e-9, atol=1e-12)
 
 
