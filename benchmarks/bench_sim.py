@@ -1,11 +1,17 @@
-"""Simulator physics speed: one ``SimWorld.step()`` at dt = 1 ms with 8 wires.
+"""Simulator physics speed at dt = 1 ms: 8 wires all CURRENT, 8 wires braked, on the ground.
 
-``run(quick)`` returns one dict per measurement (benchmark protocol): step times
-(median/p99 over single steps, odometry sampling every 5th step included), the
-resulting steps per second and real-time factor, and the rigid-body forward
-dynamics both ways (hand-written Newton-Euler, which the step uses, against
-pinocchio's ABA with the frame conversions it needs).
+``run(quick)`` returns one dict per measurement (benchmark protocol). For each
+case: the compiled physics step alone (:func:`sim.physics_kernel.physics_step`
+called from Python on the world's arrays, events included), the whole
+``SimWorld.step()`` (hooks, fault scales, events and the odometry sampling every
+5th step included), medians and p99 over single steps, and the real-time factor
+of the whole step. Then the rigid-body forward dynamics both ways (hand-written
+Newton-Euler against pinocchio's ABA with the frame conversions it needs).
 Run alone with ``python -m benchmarks.bench_sim``.
+
+The numpy step this kernel replaced measured 107-139 us per ``SimWorld.step()``
+(commit 4488eb7); the ratios in the issue-12 report were measured against it in
+the same session.
 """
 
 from __future__ import annotations
@@ -18,8 +24,9 @@ from cubix_mission.interfaces import WinchMode
 from cubix_mission.robot import load_robot
 from sim import SimWorld
 from sim.body import MassProperties, compute_acceleration
+from sim.physics_kernel import physics_step
 
-GOAL_STEPS = "goal >= 50,000 steps/s (50x real time at 1 ms); see note"
+GOAL = "<= 20 us (50x real time at 1 ms)"
 FRAME = np.array(
     [[sx * 0.5, sy * 0.5, z] for z in (1.0, 0.0) for sx, sy in ((1, 1), (-1, 1), (-1, -1), (1, -1))]
 )
@@ -35,20 +42,34 @@ def _suspended(mode: WinchMode) -> SimWorld:
     return world
 
 
+def _on_ground() -> SimWorld:
+    world = SimWorld(load_robot("cubix"), Environment())
+    world.sleep_until(0.2)
+    return world
+
+
+def _kernel_call(world: SimWorld):
+    """The bare kernel call on the world's arrays (what a batched loop would run)."""
+    integrator = world._integrator
+    integrator.step(world.dt, world.now())  # packs the arguments
+    args = integrator._args
+    h = world.dt
+    return lambda i: physics_step(h, h, i * h, *args)
+
+
 def _step_rows(name: str, world: SimWorld, n: int, note: str) -> list[dict]:
-    samples = time_calls(lambda _i: world.step(), n, warmup=200)
-    r = row(f"sim_step_{name}_us", samples, "< 20 us (50x real time)", note)
-    mean_us = float(np.mean(samples))
-    rate = 1e6 / mean_us
+    kernel = time_calls(_kernel_call(world), n, warmup=200)
+    whole = time_calls(lambda _i: world.step(), n, warmup=200)
+    rate = 1e6 / float(np.mean(whole))
     return [
-        r,
+        row(f"sim_kernel_{name}_us", kernel, GOAL, f"{note}; physics_step alone"),
+        row(f"sim_step_{name}_us", whole, GOAL, f"{note}; SimWorld.step() with sensors"),
         {
-            "name": f"sim_physics_steps_per_s_{name}",
-            "value": rate,
-            "unit": "steps/s",
-            "goal": GOAL_STEPS,
-            "note": f"real-time factor {rate * world.dt:.1f}x at dt = {world.dt * 1e3:g} ms "
-            "(mean step, sensors included)",
+            "name": f"sim_real_time_factor_{name}",
+            "value": rate * world.dt,
+            "unit": "x",
+            "goal": ">= 50x",
+            "note": f"{rate:.0f} steps/s at dt = {world.dt * 1e3:g} ms (mean SimWorld.step())",
         },
     ]
 
@@ -86,22 +107,18 @@ def _dynamics_rows(n: int) -> list[dict]:
 
     pa = time_calls(aba, n)
     return [
-        row("body_newton_euler_us", ne, "", "sim.body.compute_acceleration (6x6 solve)"),
+        row("body_newton_euler_us", ne, "", "sim.body.compute_acceleration (numpy, 6x6 solve)"),
         row("body_pinocchio_aba_us", pa, "", "pin.aba + local<->world conversions"),
     ]
 
 
 def run(quick: bool = False) -> list[dict]:
     n = 2_000 if quick else 20_000
-    note = "8 wires attached, 1 ms, Python/numpy"
+    note = "8 wires attached, 1 ms, compiled step"
     rows = []
+    rows += _step_rows("8wires_current", _suspended(WinchMode.CURRENT), n, note + ", all CURRENT")
     rows += _step_rows("8wires_braked", _suspended(WinchMode.BRAKE), n, note + ", all BRAKE")
-    rows += _step_rows(
-        "8wires_current", _suspended(WinchMode.CURRENT), n, note + ", all CURRENT (14-DoF solve)"
-    )
-    ground = SimWorld(load_robot("cubix"), Environment())
-    ground.sleep_until(0.2)
-    rows += _step_rows("on_ground", ground, n, "no wires, resting on 4 corners (contact)")
+    rows += _step_rows("on_ground", _on_ground(), n, "no wires, resting on 4 corners (contact)")
     rows += _dynamics_rows(n)
     return rows
 

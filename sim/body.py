@@ -23,6 +23,11 @@ derivation is Newton at the CoM and Euler about it, moved to ``O``;
 (:func:`compute_acceleration_pinocchio`), and the hand-written form is used in
 the step because it is faster (see ``benchmarks/bench_sim.py``) and the implicit
 damping of the integrator needs ``M`` explicitly anyway.
+
+The step's part is compiled (``numba``): :func:`compute_body_force` (weight, air
+drag and gyroscopic terms, formed in body axes) and
+:func:`rotate_by_world_rotation_vector` / :func:`rotate_in_place`, with the mass
+properties packed by :func:`pack_body` (layout ``B_*``).
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
@@ -42,6 +48,9 @@ __all__ = [
     "compute_acceleration",
     "compute_acceleration_pinocchio",
     "rotate_by_world_rotation_vector",
+    "rotate_in_place",
+    "compute_body_force",
+    "pack_body",
     "cross3",
 ]
 
@@ -204,14 +213,91 @@ def compute_acceleration_pinocchio(
     return np.concatenate([R @ (ddq[:3] + cross3(omega_b, v_b)), R @ ddq[3:]])
 
 
-def rotate_by_world_rotation_vector(R: Array, rotation_vector_in_world: Array) -> Array:
-    """``exp([phi]) R``, re-orthonormalised: the SO(3) drift of one step.
+#: entries of the packed body scalars: mass [kg], CoM in body (3) [m], inertia about the
+#: CoM in body axes (9, row-major) [kg m^2], gravity [m/s^2]
+B_MASS, B_COM, B_INERTIA, B_GRAVITY = 0, 1, 4, 13
+NUM_BODY_PARAMS = 14
 
-    Rodrigues' formula for ``exp``; the product is projected back onto SO(3)
-    with one Newton step of the polar decomposition, ``R <- 1.5 R - 0.5 R R^T R``,
-    which removes the ~1e-16 per-step error before it accumulates.
+
+def pack_body(
+    props: MassProperties, linear_damping: float, angular_damping: float, gravity: float = GRAVITY
+) -> tuple[Array, Array]:
+    """The body's parameters as kernel arrays.
+
+    Returns:
+        ``body`` (NUM_BODY_PARAMS,) with the ``B_*`` entries, and ``matrices``
+        (2, 6, 6): the spatial inertia ``M_b`` about the centre and the air damping
+        ``D_b`` (``cl J^T J + ca [0 0; 0 1]``, ``J = [1, -[c]]`` the CoM velocity),
+        both in body axes (``M = B M_b B^T``, ``B = diag(R, R)``).
     """
-    x, y, z = rotation_vector_in_world.tolist()
+    body = np.zeros(NUM_BODY_PARAMS)
+    body[B_MASS] = props.mass
+    body[B_COM : B_COM + 3] = props.com_in_body
+    body[B_INERTIA : B_INERTIA + 9] = props.inertia_about_com.ravel()
+    body[B_GRAVITY] = gravity
+    matrices = np.zeros((2, 6, 6))
+    matrices[0] = compute_mass_matrix(props, np.eye(3))
+    C = _skew(props.com_in_body)
+    J = np.hstack([np.eye(3), -C])
+    matrices[1] = linear_damping * (J.T @ J)
+    matrices[1, 3:, 3:] += angular_damping * np.eye(3)
+    return body, matrices
+
+
+@njit(cache=True)
+def compute_body_force(R, twist, body, matrices, force):
+    """Weight, air drag and velocity-product terms as a generalized force in world.
+
+    With ``B = diag(R, R)``, ``xi_b = B^T xi``, ``omega_b`` its angular part,
+    ``g_b = R^T [0, 0, -m g]`` and ``a_c = omega_b x (omega_b x c)``:
+
+    .. math::
+
+        f = B \\left( \\begin{bmatrix} g_b - m a_c \\\\ c \\times g_b
+            - \\omega_b \\times I \\omega_b - m c \\times a_c \\end{bmatrix}
+            - D_b \\xi_b \\right)
+
+    Writes ``force`` (6,) [N, N m].
+    """
+    xb = np.empty(6)
+    for j in range(3):
+        xb[j] = twist[0] * R[0, j] + twist[1] * R[1, j] + twist[2] * R[2, j]
+        xb[3 + j] = twist[3] * R[0, j] + twist[4] * R[1, j] + twist[5] * R[2, j]
+    D = matrices[1]
+    air = np.empty(6)
+    for r in range(6):
+        acc = 0.0
+        for k in range(6):
+            acc += D[r, k] * xb[k]
+        air[r] = acc
+    wx, wy, wz = xb[3], xb[4], xb[5]
+    cx, cy, cz = body[B_COM], body[B_COM + 1], body[B_COM + 2]
+    mass = body[B_MASS]
+    mg = mass * body[B_GRAVITY]
+    gx, gy, gz = -mg * R[2, 0], -mg * R[2, 1], -mg * R[2, 2]  # weight in body axes
+    # centripetal a_c = w x (w x c); bias = [m a_c; w x I w + m c x a_c]
+    ux, uy, uz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
+    ax, ay, az = wy * uz - wz * uy, wz * ux - wx * uz, wx * uy - wy * ux
+    I = body[B_INERTIA : B_INERTIA + 9]  # noqa: E741
+    Ix = I[0] * wx + I[1] * wy + I[2] * wz
+    Iy = I[3] * wx + I[4] * wy + I[5] * wz
+    Iz = I[6] * wx + I[7] * wy + I[8] * wz
+    fb = np.empty(6)
+    fb[0] = gx - mass * ax - air[0]
+    fb[1] = gy - mass * ay - air[1]
+    fb[2] = gz - mass * az - air[2]
+    fb[3] = (cy * gz - cz * gy) - (wy * Iz - wz * Iy) - mass * (cy * az - cz * ay) - air[3]
+    fb[4] = (cz * gx - cx * gz) - (wz * Ix - wx * Iz) - mass * (cz * ax - cx * az) - air[4]
+    fb[5] = (cx * gy - cy * gx) - (wx * Iy - wy * Ix) - mass * (cx * ay - cy * ax) - air[5]
+    for r in range(3):
+        force[r] = R[r, 0] * fb[0] + R[r, 1] * fb[1] + R[r, 2] * fb[2]
+        force[3 + r] = R[r, 0] * fb[3] + R[r, 1] * fb[4] + R[r, 2] * fb[5]
+
+
+@njit(cache=True)
+def rotate_in_place(R, rotation_vector_in_world):
+    """``R <- exp([phi]) R``, re-orthonormalised (:func:`rotate_by_world_rotation_vector`)."""
+    x, y, z = rotation_vector_in_world[0], rotation_vector_in_world[1], rotation_vector_in_world[2]
     angle2 = x * x + y * y + z * z
     if angle2 < 1e-16:
         a, b = 1.0 - angle2 / 6.0, 0.5 - angle2 / 24.0
@@ -220,15 +306,34 @@ def rotate_by_world_rotation_vector(R: Array, rotation_vector_in_world: Array) -
         a, b = math.sin(angle) / angle, (1.0 - math.cos(angle)) / angle2
     # exp([phi]) = I + a [phi] + b [phi]^2, written out
     bxy, bxz, byz = b * x * y, b * x * z, b * y * z
-    E = np.array(
-        [
-            [1.0 - b * (y * y + z * z), bxy - a * z, bxz + a * y],
-            [bxy + a * z, 1.0 - b * (x * x + z * z), byz - a * x],
-            [bxz - a * y, byz + a * x, 1.0 - b * (x * x + y * y)],
-        ]
-    )
-    Rn = E @ R
-    return Rn @ (_ONE_AND_HALF - 0.5 * (Rn.T @ Rn))
+    E = np.empty((3, 3))
+    E[0, 0], E[0, 1], E[0, 2] = 1.0 - b * (y * y + z * z), bxy - a * z, bxz + a * y
+    E[1, 0], E[1, 1], E[1, 2] = bxy + a * z, 1.0 - b * (x * x + z * z), byz - a * x
+    E[2, 0], E[2, 1], E[2, 2] = bxz - a * y, byz + a * x, 1.0 - b * (x * x + y * y)
+    Rn = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            Rn[i, j] = E[i, 0] * R[0, j] + E[i, 1] * R[1, j] + E[i, 2] * R[2, j]
+    # one Newton step of the polar decomposition: R <- Rn (1.5 I - 0.5 Rn^T Rn)
+    P = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            g = Rn[0, i] * Rn[0, j] + Rn[1, i] * Rn[1, j] + Rn[2, i] * Rn[2, j]
+            P[i, j] = (1.5 if i == j else 0.0) - 0.5 * g
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = Rn[i, 0] * P[0, j] + Rn[i, 1] * P[1, j] + Rn[i, 2] * P[2, j]
 
 
-_ONE_AND_HALF = 1.5 * np.eye(3)
+@njit(cache=True)
+def rotate_by_world_rotation_vector(R, rotation_vector_in_world):
+    """``exp([phi]) R``, re-orthonormalised: the SO(3) drift of one step.
+
+    Rodrigues' formula for ``exp``; the product is projected back onto SO(3)
+    with one Newton step of the polar decomposition, ``R <- 1.5 R - 0.5 R R^T R``,
+    which removes the ~1e-16 per-step error before it accumulates. Returns a new
+    matrix (:func:`rotate_in_place` overwrites ``R``).
+    """
+    out = R.copy()
+    rotate_in_place(out, rotation_vector_in_world)
+    return out

@@ -20,6 +20,10 @@ friction implicitly: with ``c_c`` = 2 kN s/m per corner the contact would be
 unstable at 1 ms if explicit. Static penetration of the shipped cube on four
 corners is ``m g / (4 k_c)`` = 0.055 mm.
 
+The numerics are compiled (``numba``): :func:`compute_support` and
+:func:`compute_contacts`, called by the physics step (:mod:`sim.physics_kernel`);
+:class:`Surfaces` and :class:`ContactModel` hold their parameters as arrays.
+
 Free (unhooked) payload boxes do not collide with the robot; they rest on the
 highest surface below their centre and, when released in the air, drop onto
 it in free fall (kinematically, keeping their yaw).
@@ -31,32 +35,128 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from cubix_mission.environment import Environment
 from cubix_mission.spatial import matrix_from_rpy, rpy_from_matrix
 
-__all__ = ["PLATFORM_DEPTH", "Surfaces", "ContactRows", "ContactModel", "FreeBox"]
+__all__ = [
+    "PLATFORM_DEPTH",
+    "Surfaces",
+    "ContactRows",
+    "ContactModel",
+    "FreeBox",
+    "compute_support",
+    "compute_contacts",
+]
 
 Array = NDArray[np.float64]
 
 #: How far below a platform top a point still counts as touching it [m].
 PLATFORM_DEPTH = 0.05
 
+#: entries of ``ContactModel.kernel_params``: ground height [m], stiffness [N/m], damping
+#: [N s/m], friction coefficient, fault factor on it, friction band [m/s], highest surface
+#: [m], platform depth [m], bounding radius of the contact points [m], onset debounce [s]
+(
+    C_GROUND, C_STIFFNESS, C_DAMPING, C_FRICTION, C_FRICTION_SCALE, C_BAND, C_HIGHEST,
+    C_DEPTH, C_RADIUS, C_DEBOUNCE,
+) = range(10)  # fmt: skip
+NUM_CONTACT_PARAMS = 10
+
+
+@njit(cache=True)
+def compute_support(x, y, z, ground, platforms, depth):
+    """Height of the surface a point rests on or penetrates, and its surface index.
+
+    ``platforms`` (P, 5): ``x_lo, y_lo, x_hi, y_hi, top`` per platform. The highest
+    top that contains ``(x, y)`` and lies at most ``depth`` above ``z``; else the
+    ground (index 0; platform ``j`` is index ``j + 1``).
+    """
+    height, index = ground, 0
+    best, best_j = -np.inf, -1
+    for j in range(platforms.shape[0]):
+        top = platforms[j, 4]
+        inside = platforms[j, 0] <= x <= platforms[j, 2] and platforms[j, 1] <= y <= platforms[j, 3]
+        if inside and top <= z + depth and top > best:
+            best, best_j = top, j
+    if best_j >= 0 and best > height:
+        height, index = best, best_j + 1
+    return height, index
+
+
+@njit(cache=True)
+def compute_contacts(R, p, twist, points, params, platforms, rows, coefficients, forces, which):
+    """The contacts of ``points`` (n, 3, body) at pose ``(R, p)`` and ``twist``.
+
+    Writes, for each acting point ``a`` (in point order), the Jacobian rows
+    ``rows[3a:3a+3]`` (normal, tangent x, tangent y; ``rows @ xi`` is the rate
+    each damper resists), their ``coefficients`` [N s/m] and explicit ``forces``
+    [N] (generalized force ``-rows^T forces``), and ``which[a] = (point index,
+    surface index)``. Returns the number of acting points.
+    """
+    vx, vy, vz, wx, wy, wz = twist[0], twist[1], twist[2], twist[3], twist[4], twist[5]
+    k, c = params[C_STIFFNESS], params[C_DAMPING]
+    mu = params[C_FRICTION] * params[C_FRICTION_SCALE]
+    eps2 = params[C_BAND] ** 2
+    ground = params[C_GROUND]
+    n = 0
+    for i in range(points.shape[0]):
+        bx, by, bz = points[i, 0], points[i, 1], points[i, 2]
+        rx = R[0, 0] * bx + R[0, 1] * by + R[0, 2] * bz
+        ry = R[1, 0] * bx + R[1, 1] * by + R[1, 2] * bz
+        rz = R[2, 0] * bx + R[2, 1] * by + R[2, 2] * bz
+        z = rz + p[2]
+        if platforms.shape[0] == 0:  # ground only: no support search
+            height, surface = ground, 0
+        else:
+            height, surface = compute_support(
+                rx + p[0], ry + p[1], z, ground, platforms, params[C_DEPTH]
+            )
+        delta = height - z
+        if not delta > 0.0:
+            continue
+        ux = vx + wy * rz - wz * ry  # point velocity u = v + omega x r
+        uy = vy + wz * rx - wx * rz
+        uz = vz + wx * ry - wy * rx
+        normal = k * delta - c * uz
+        if normal <= 0.0:  # separating faster than the spring pushes
+            continue
+        d_t = mu * normal / math.sqrt(ux * ux + uy * uy + eps2)
+        # normal rate d(delta)/dt = -u_z: row -[e_z, r x e_z]; tangents [e_x, r x e_x], ...
+        j = 3 * n
+        rows[j, 0], rows[j, 1], rows[j, 2] = 0.0, 0.0, -1.0
+        rows[j, 3], rows[j, 4], rows[j, 5] = -ry, rx, 0.0
+        rows[j + 1, 0], rows[j + 1, 1], rows[j + 1, 2] = 1.0, 0.0, 0.0
+        rows[j + 1, 3], rows[j + 1, 4], rows[j + 1, 5] = 0.0, rz, -ry
+        rows[j + 2, 0], rows[j + 2, 1], rows[j + 2, 2] = 0.0, 1.0, 0.0
+        rows[j + 2, 3], rows[j + 2, 4], rows[j + 2, 5] = -rz, 0.0, rx
+        coefficients[j], coefficients[j + 1], coefficients[j + 2] = c, d_t, d_t
+        forces[j], forces[j + 1], forces[j + 2] = normal, d_t * ux, d_t * uy
+        which[n, 0], which[n, 1] = i, surface
+        n += 1
+    return n
+
 
 class Surfaces:
-    """The ground and the platform tops of an environment."""
+    """The ground and the platform tops of an environment.
+
+    :attr:`platforms` (P, 5) holds ``x_lo, y_lo, x_hi, y_hi, top`` per platform.
+    """
 
     def __init__(self, environment: Environment) -> None:
         self.ground = environment.ground
         self.names = ("ground", *(p.name for p in environment.platforms))
-        plats = environment.platforms
-        self._lo = np.array([np.asarray(p.center[:2]) - 0.5 * np.asarray(p.size) for p in plats])
-        self._hi = np.array([np.asarray(p.center[:2]) + 0.5 * np.asarray(p.size) for p in plats])
-        self._top = np.array([p.top for p in plats])
-        self.flat = not plats  #: ground only
+        self.platforms = np.zeros((len(environment.platforms), 5))
+        for j, plat in enumerate(environment.platforms):
+            center, half = np.asarray(plat.center, dtype=float), 0.5 * np.asarray(plat.size)
+            self.platforms[j, :2] = center[:2] - half
+            self.platforms[j, 2:4] = center[:2] + half
+            self.platforms[j, 4] = plat.top
+        self.flat = not environment.platforms  #: ground only
         #: highest surface [m]: points above it cannot touch anything
-        self.highest = max([float(self.ground.height), *self._top.tolist()])
+        self.highest = max([float(self.ground.height), *self.platforms[:, 4].tolist()])
 
     def support(self, points_in_world: Array) -> tuple[Array, Array]:
         """Height of the surface each point rests on or penetrates, and its index.
@@ -69,19 +169,11 @@ class Surfaces:
             platform top that contains the point's (x, y) and lies at most
             ``PLATFORM_DEPTH`` above it; else the ground.
         """
-        n = points_in_world.shape[0]
-        height = np.full(n, float(self.ground.height))
-        index = np.zeros(n, dtype=np.int64)
-        if self._top.size:
-            xy, z = points_in_world[:, None, :2], points_in_world[:, 2:3]
-            inside = np.all((xy >= self._lo) & (xy <= self._hi), axis=2)
-            candidate = inside & (self._top <= z + PLATFORM_DEPTH)
-            tops = np.where(candidate, self._top, -np.inf)
-            best = np.argmax(tops, axis=1)
-            best_top = tops[np.arange(n), best]
-            higher = best_top > height
-            height = np.where(higher, best_top, height)
-            index = np.where(higher, best + 1, index)
+        pts = np.asarray(points_in_world, dtype=float)
+        height, index = np.empty(len(pts)), np.empty(len(pts), dtype=np.int64)
+        ground = float(self.ground.height)
+        for k, (x, y, z) in enumerate(pts.tolist()):
+            height[k], index[k] = compute_support(x, y, z, ground, self.platforms, PLATFORM_DEPTH)
         return height, index
 
 
@@ -94,8 +186,6 @@ class ContactRows:
             per active point); ``rows @ xi`` is the rate each damper resists.
         coefficients: (3 n,) damping per row [N s/m].
         forces: (3 n,) explicit force magnitudes; generalized force ``-rows^T forces``.
-        clamped: (3 n,) rows whose force must stay >= 0 (the normals).
-        groups: (3 n,) contact index of each row, to drop a point whole.
         surfaces: (n,) surface index of each active point.
         points: (n,) index of each active point in the point list.
     """
@@ -103,8 +193,6 @@ class ContactRows:
     rows: Array
     coefficients: Array
     forces: Array
-    clamped: Array
-    groups: Array
     surfaces: Array
     points: Array
 
@@ -115,71 +203,62 @@ class ContactModel:
     Args:
         surfaces: ground and platform tops.
         friction_band: tangential regularisation ``epsilon`` [m/s].
+        debounce: a surface must be free this long before a new touch is an
+            onset event [s].
     """
 
-    def __init__(self, surfaces: Surfaces, *, friction_band: float = 1e-3) -> None:
+    def __init__(
+        self, surfaces: Surfaces, *, friction_band: float = 1e-3, debounce: float = 0.05
+    ) -> None:
         self.surfaces = surfaces
         g = surfaces.ground
         self.stiffness = g.stiffness
         self.damping = g.damping
         self.friction = g.friction
-        self.friction_scale = 1.0  #: fault hook: multiplier on mu
         self.friction_band = friction_band
+        k = self.kernel_params = np.zeros(NUM_CONTACT_PARAMS)
+        k[C_GROUND] = g.height
+        k[C_STIFFNESS] = g.stiffness
+        k[C_DAMPING] = g.damping
+        k[C_FRICTION] = g.friction
+        k[C_FRICTION_SCALE] = 1.0
+        k[C_BAND] = friction_band
+        k[C_HIGHEST] = surfaces.highest
+        k[C_DEPTH] = PLATFORM_DEPTH
+        k[C_DEBOUNCE] = debounce
+
+    @property
+    def friction_scale(self) -> float:
+        """Fault hook: multiplier on ``mu``."""
+        return float(self.kernel_params[C_FRICTION_SCALE])
+
+    @friction_scale.setter
+    def friction_scale(self, value: float) -> None:
+        self.kernel_params[C_FRICTION_SCALE] = value
 
     def compute(
         self, R: Array, p: Array, twist: Array, points_in_body: Array
     ) -> ContactRows | None:
         """Contacts of ``points_in_body`` at pose ``(R, p)`` and twist; None if none touch."""
-        lever = points_in_body @ R.T
-        points = lever + p
-        if self.surfaces.flat:  # ground only: no support search
-            depth = self.surfaces.ground.height - points[:, 2]
-            surface = None
-        else:
-            height, surface = self.surfaces.support(points)
-            depth = height - points[:, 2]
-        touching = np.flatnonzero(depth > 0.0)
-        if touching.size == 0:
+        n = len(points_in_body)
+        rows, coefficients, forces = np.zeros((3 * n, 6)), np.zeros(3 * n), np.zeros(3 * n)
+        which = np.zeros((n, 2), dtype=np.int64)
+        k = compute_contacts(
+            np.ascontiguousarray(R, dtype=float),
+            np.asarray(p, dtype=float),
+            np.asarray(twist, dtype=float),
+            np.ascontiguousarray(points_in_body, dtype=float),
+            self.kernel_params,
+            self.surfaces.platforms,
+            rows,
+            coefficients,
+            forces,
+            which,
+        )
+        if k == 0:
             return None
-        # Few points touch: plain Python floats are faster than many tiny array ops.
-        vx, vy, vz, wx, wy, wz = twist.tolist()
-        k, c = self.stiffness, self.damping
-        mu = self.friction * self.friction_scale
-        eps2 = self.friction_band**2
-        rows, coefficients, forces, kept = [], [], [], []
-        for i, (rx, ry, rz), delta in zip(
-            touching.tolist(), lever[touching].tolist(), depth[touching].tolist(), strict=True
-        ):
-            ux = vx + wy * rz - wz * ry  # point velocity u = v + omega x r
-            uy = vy + wz * rx - wx * rz
-            uz = vz + wx * ry - wy * rx
-            normal = k * delta - c * uz
-            if normal <= 0.0:  # separating faster than the spring pushes
-                continue
-            d_t = mu * normal / math.sqrt(ux * ux + uy * uy + eps2)
-            # normal rate d(delta)/dt = -u_z: row -[e_z, r x e_z]; tangents [e_x, r x e_x], ...
-            rows += (
-                (0.0, 0.0, -1.0, -ry, rx, 0.0),
-                (1.0, 0.0, 0.0, 0.0, rz, -ry),
-                (0.0, 1.0, 0.0, -rz, 0.0, rx),
-            )
-            coefficients += (c, d_t, d_t)
-            forces += (normal, d_t * ux, d_t * uy)
-            kept.append(i)
-        n = len(kept)
-        if n == 0:
-            return None
-        idx = np.array(kept)
-        clamped = np.zeros(3 * n, dtype=bool)
-        clamped[0::3] = True
         return ContactRows(
-            np.array(rows),
-            np.array(coefficients),
-            np.array(forces),
-            clamped,
-            np.repeat(np.arange(n), 3),
-            np.zeros(n, dtype=np.int64) if surface is None else surface[idx],
-            idx,
+            rows[: 3 * k], coefficients[: 3 * k], forces[: 3 * k], which[:k, 1], which[:k, 0]
         )
 
 

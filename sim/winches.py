@@ -39,30 +39,115 @@ commands the current of the back-tension ``payout_tension`` through the
 controller's nominal eq. 3, so the drum feeds wire when pulled harder than that
 plus friction and reels slack in otherwise; ``OFF`` leaves the motor unpowered
 (``i = 0``, drum free but for friction).
+
+The numerics are the compiled :func:`compute_drum_forces` (``numba``), called by
+the physics step (:mod:`sim.physics_kernel`); :class:`WinchBank` owns the arrays.
+The current target (mode, payout current, current limit and its fault scale) is
+formed every step from the stored command, so a change of
+:attr:`WinchBank.current_limit_scale` acts at once.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from cubix_mission.interfaces import WinchMode
 from cubix_mission.robot import WinchParams
 
-__all__ = ["WinchBank"]
+__all__ = ["WinchBank", "compute_drum_forces"]
 
 Array = NDArray[np.float64]
 
-_CURRENT, _BRAKE, _PAYOUT, _OFF = (
+CURRENT, BRAKE, PAYOUT, OFF = (
     int(WinchMode.CURRENT),
     int(WinchMode.BRAKE),
     int(WinchMode.PAYOUT),
     int(WinchMode.OFF),
 )
 
+#: rows of the (4, m) float ``WinchBank.drum``: reflected inertia [kg], fault factors on
+#: friction, on ``mu_p mu_G`` and on the current limit
+DRUM_INERTIA, DRUM_FRICTION_SCALE, DRUM_EFFICIENCY_SCALE, DRUM_LIMIT_SCALE = 0, 1, 2, 3
+#: rows of the (3, m) float ``WinchBank.io``: commanded current [A] (in), delivered
+#: current [A] and motor pull ``F_m`` [N] (out)
+IO_COMMANDED, IO_CURRENT, IO_MOTOR_FORCE = 0, 1, 2
+#: rows of the (2, m) bool ``WinchBank.flags``: voltage bound active, end stop reached this step
+FLAG_VOLTAGE_LIMITED, FLAG_STOP_REACHED = 0, 1
+#: entries of ``WinchBank.kernel_params``: ``K_t G / r`` [N/A at the wire], back-EMF current
+#: per wire speed [A s/m], ``V / R`` [A], current limit [A], ``mu_p mu_G``, Coulomb friction
+#: [N], viscous friction [N s/m], friction band [m/s], PAYOUT current [A], wire capacity [m]
+(
+    P_FORCE_PER_AMP, P_EMF_PER_RATE, P_I_SUPPLY, P_CURRENT_LIMIT, P_EFFICIENCY,
+    P_COULOMB, P_VISCOUS, P_BAND, P_PAYOUT_CURRENT, P_CAPACITY,
+) = range(10)  # fmt: skip
+NUM_WINCH_PARAMS = 10
+
+
+@njit(cache=True)
+def compute_drum_forces(L0_rate, modes, drum, io, flags, params, force, damping):
+    """Drum forces and damping at one drum velocity (module docstring).
+
+    Args:
+        L0_rate (m,): paid-out rates [m/s]; modes (m,) int64: ``WinchMode`` values.
+        drum (4, m), io (3, m), flags (2, m) bool, params: layouts ``DRUM_*``,
+            ``IO_*``, ``FLAG_*``, ``P_*``.
+
+    Writes ``force`` (m,): the generalized force on each drum excluding the wire
+    tension (``-F_m - friction``) [N], and ``damping`` (m,): the velocity
+    derivative of its negative [N s/m] for the implicit step; also the delivered
+    currents, motor forces and the voltage-limited flags. With every drum braked
+    only the currents are cleared (force and damping unused).
+    """
+    m = modes.shape[0]
+    all_braked = True
+    for i in range(m):
+        if modes[i] != BRAKE:
+            all_braked = False
+    if all_braked:
+        for i in range(m):
+            io[IO_CURRENT, i] = 0.0
+            io[IO_MOTOR_FORCE, i] = 0.0
+            flags[FLAG_VOLTAGE_LIMITED, i] = False
+        return
+    emf_per_rate = params[P_EMF_PER_RATE]
+    i_supply = params[P_I_SUPPLY]
+    band2 = params[P_BAND] ** 2
+    for i in range(m):
+        mode = modes[i]
+        powered = mode in (CURRENT, PAYOUT)
+        target = params[P_PAYOUT_CURRENT] if mode == PAYOUT else io[IO_COMMANDED, i]
+        limit = params[P_CURRENT_LIMIT] * drum[DRUM_LIMIT_SCALE, i]
+        target = min(max(target, -limit), limit)
+        rate = L0_rate[i]
+        # (+-V - K_e G u / r) / R with u = -dL0/dt
+        i_emf = emf_per_rate * rate
+        i_hi = i_supply + i_emf
+        i_lo = i_emf - i_supply
+        limited = powered and (target > i_hi or target < i_lo)
+        current = min(max(target, i_lo), i_hi) if powered else 0.0
+        force_per_amp = (params[P_EFFICIENCY] * drum[DRUM_EFFICIENCY_SCALE, i]) * params[
+            P_FORCE_PER_AMP
+        ]
+        motor = force_per_amp * current
+        friction_scale = drum[DRUM_FRICTION_SCALE, i]
+        coulomb = (params[P_COULOMB] * friction_scale) / math.sqrt(rate * rate + band2)
+        viscous = params[P_VISCOUS] * friction_scale
+        d = coulomb + viscous
+        if limited:
+            d += force_per_amp * emf_per_rate
+        io[IO_CURRENT, i] = current
+        io[IO_MOTOR_FORCE, i] = motor
+        flags[FLAG_VOLTAGE_LIMITED, i] = limited
+        force[i] = -motor - (coulomb + viscous) * rate
+        damping[i] = d
+
 
 class WinchBank:
-    """``m`` identical winches, vectorised.
+    """``m`` identical winches: the arrays the physics kernel reads and writes.
 
     Args:
         true_params: the physics' winch parameters (may differ from the nominal).
@@ -71,9 +156,14 @@ class WinchBank:
         num_winches: m.
         friction_band: Coulomb regularisation ``epsilon`` [m/s].
 
-    Attributes (fault hooks, applied every step):
+    Attributes (fault hooks, read every step; views into :attr:`drum`):
         friction_scale: (m,) multiplier on ``F_c`` and ``b``.
         efficiency_scale: (m,) multiplier on ``mu_p mu_G``.
+        current_limit_scale: (m,) factor on the driver current limit.
+
+    State: :attr:`modes` (m,) int64, :attr:`io` (3, m) with the views
+    :attr:`commanded_currents`, :attr:`currents`, :attr:`motor_forces`, and
+    :attr:`flags` (2, m) bool with :attr:`voltage_limited` and :attr:`stop_reached`.
     """
 
     def __init__(
@@ -86,91 +176,94 @@ class WinchBank:
     ) -> None:
         if friction_band <= 0.0:
             raise ValueError(f"friction_band must be positive [m/s], got {friction_band}")
+        m = num_winches
         self.params = true_params
         self.nominal = nominal_params
-        self.num_winches = num_winches
+        self.num_winches = m
         self.friction_band = friction_band
-        self.friction_scale = np.ones(num_winches)
-        self.efficiency_scale = np.ones(num_winches)
-        #: (m,) factor on the driver current limit (motor saturation faults); call
-        #: :meth:`refresh` after changing it
-        self.current_limit_scale = np.ones(num_winches)
-        self.modes = np.full(num_winches, _BRAKE, dtype=np.int64)
-        self.commanded_currents = np.zeros(num_winches)
-        self.payout_tension = 2.0
-        self.currents = np.zeros(num_winches)
-        self.motor_forces = np.zeros(num_winches)
-        self.voltage_limited = np.zeros(num_winches, dtype=bool)
-        self.inertia = np.full(num_winches, true_params.inertia_at_wire)
-        self._zeros = np.zeros(num_winches)
+        self.drum = np.ones((4, m))
+        self.drum[DRUM_INERTIA] = true_params.inertia_at_wire
+        self.inertia = self.drum[DRUM_INERTIA]
+        self.friction_scale = self.drum[DRUM_FRICTION_SCALE]
+        self.efficiency_scale = self.drum[DRUM_EFFICIENCY_SCALE]
+        self.current_limit_scale = self.drum[DRUM_LIMIT_SCALE]
+        self.modes = np.full(m, BRAKE, dtype=np.int64)
+        self.io = np.zeros((3, m))
+        self.commanded_currents = self.io[IO_COMMANDED]
+        self.currents = self.io[IO_CURRENT]
+        self.motor_forces = self.io[IO_MOTOR_FORCE]
+        self.flags = np.zeros((2, m), dtype=np.bool_)
+        self.voltage_limited = self.flags[FLAG_VOLTAGE_LIMITED]
+        self.stop_reached = self.flags[FLAG_STOP_REACHED]
         p = true_params
-        self._speed_gain = p.gear_ratio / p.drum_radius  # motor rad per m of wire
-        self._emf_per_rate = p.torque_constant * self._speed_gain / p.winding_resistance
-        self._i_supply = p.supply_voltage / p.winding_resistance
-        self._refresh()
+        speed_gain = p.gear_ratio / p.drum_radius  # motor rad per m of wire
+        k = self.kernel_params = np.zeros(NUM_WINCH_PARAMS)
+        k[P_FORCE_PER_AMP] = p.torque_constant * speed_gain
+        k[P_EMF_PER_RATE] = p.torque_constant * speed_gain / p.winding_resistance
+        k[P_I_SUPPLY] = p.supply_voltage / p.winding_resistance
+        k[P_CURRENT_LIMIT] = p.current_limit
+        k[P_EFFICIENCY] = p.efficiency_pulley * p.efficiency_gear
+        k[P_COULOMB] = p.friction_coulomb
+        k[P_VISCOUS] = p.friction_viscous
+        k[P_BAND] = friction_band
+        k[P_CAPACITY] = p.wire_capacity
+        self.payout_tension = 2.0
+
+    @property
+    def payout_tension(self) -> float:
+        """Back-tension of PAYOUT mode [N]; its current comes from the nominal eq. 3."""
+        return self._payout_tension
+
+    @payout_tension.setter
+    def payout_tension(self, value: float) -> None:
+        self._payout_tension = float(value)
+        self.kernel_params[P_PAYOUT_CURRENT] = self.nominal.amps_per_newton * self._payout_tension
+
+    @property
+    def braked(self) -> NDArray[np.bool_]:
+        """(m,) drums held still."""
+        return self.modes == BRAKE
+
+    @property
+    def all_braked(self) -> bool:
+        """Every drum held still."""
+        return bool(np.all(self.modes == BRAKE))
 
     def set_command(self, currents: ArrayLike, modes: ArrayLike, payout_tension: float) -> None:
         """Store a command (validated by the caller); applied from the next step."""
         self.commanded_currents[:] = currents
         self.modes[:] = modes
-        self.payout_tension = float(payout_tension)
-        self._refresh()
+        self.payout_tension = payout_tension
+        if self.all_braked:
+            self.refresh()
 
     def refresh(self) -> None:
-        """Re-apply the stored command (after a change of :attr:`current_limit_scale`)."""
-        self._refresh()
-
-    def _refresh(self) -> None:
-        modes = self.modes
-        self.braked = modes == _BRAKE  #: (m,) drums held still
-        self.all_braked = bool(self.braked.all())
-        self._powered = (modes == _CURRENT) | (modes == _PAYOUT)
-        target = np.where(
-            modes == _PAYOUT,
-            self.nominal.amps_per_newton * self.payout_tension,
-            self.commanded_currents,
-        )
-        limit = self.params.current_limit * self.current_limit_scale
-        self._target = np.minimum(np.maximum(target, -limit), limit)
+        """Clear the delivered currents if every drum is braked (the step does the rest:
+        the current target, limit and scale are re-formed every step)."""
         if self.all_braked:
-            self.currents[:] = 0.0
-            self.motor_forces[:] = 0.0
+            self.io[IO_CURRENT:] = 0.0
             self.voltage_limited[:] = False
 
     def efficiency(self) -> Array:
         """(m,) ``mu_p mu_G`` with the fault scale [-]."""
-        return self.params.efficiency_pulley * self.params.efficiency_gear * self.efficiency_scale
+        return self.kernel_params[P_EFFICIENCY] * self.efficiency_scale
 
-    def compute(self, L0_rate: Array) -> tuple[Array, Array]:
-        """Drum forces and damping at one drum velocity (module docstring).
-
-        Args:
-            L0_rate: (m,) paid-out rates [m/s].
+    def compute(self, L0_rate: ArrayLike) -> tuple[Array, Array]:
+        """Drum forces and damping at one drum velocity (:func:`compute_drum_forces`).
 
         Returns:
-            ``(force, damping)``: the generalized force on each drum excluding the
-            wire tension [N] (``-F_m - friction``), and the velocity derivative
-            of its negative [N s/m] for the implicit step. Also updates
-            :attr:`currents`, :attr:`motor_forces` and :attr:`voltage_limited`.
+            ``(force, damping)`` [N], [N s/m]; also updates :attr:`currents`,
+            :attr:`motor_forces` and :attr:`voltage_limited`.
         """
-        if self.all_braked:  # held drums: no current, forces unused
-            return self._zeros, self._zeros
-        p = self.params
-        # (+-V - K_e G u / r) / R with u = -dL0/dt
-        i_emf = self._emf_per_rate * L0_rate
-        i_hi_v = self._i_supply + i_emf
-        i_lo_v = i_emf - self._i_supply
-        target = self._target
-        np.logical_and(
-            self._powered, (target > i_hi_v) | (target < i_lo_v), out=self.voltage_limited
+        force, damping = np.zeros(self.num_winches), np.zeros(self.num_winches)
+        compute_drum_forces(
+            np.asarray(L0_rate, dtype=float),
+            self.modes,
+            self.drum,
+            self.io,
+            self.flags,
+            self.kernel_params,
+            force,
+            damping,
         )
-        i = np.minimum(np.maximum(target, i_lo_v), i_hi_v)
-        np.multiply(i, self._powered, out=self.currents)
-        force_per_amp = self.efficiency() * (p.torque_constant * self._speed_gain)
-        np.multiply(force_per_amp, self.currents, out=self.motor_forces)
-        coulomb = (p.friction_coulomb * self.friction_scale) / np.sqrt(
-            L0_rate * L0_rate + self.friction_band**2
-        )
-        viscous = p.friction_viscous * self.friction_scale
-        damping = coulomb + viscous + (force_per_amp * self._emf_per_rate) * self.voltage_limited
-        return -self.motor_forces - (coulomb + viscous) * L0_rate, damping
+        return force, damping

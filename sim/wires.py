@@ -20,6 +20,10 @@ acts on the body as the wrench ``W_i T_i`` (paper eq. 1) and pulls the drum
 outward (``+T_i`` on the paid-out coordinate). A wire whose tension exceeds
 ``breaking_strength`` breaks and transmits nothing thereafter.
 
+The numerics are the compiled :func:`compute_wire_state` (``numba``), which the
+physics step (:mod:`sim.physics_kernel`) calls for every step; :class:`WireSet`
+owns the arrays it reads and writes and validates what goes in.
+
 Assumptions: straight massless wire (no sag, no wrapping: wrapping around
 pillars is modelled by moving the anchor, :meth:`WireSet.move_anchor`), the
 wire between drum and exit point is inextensible, and the stiffness is capped
@@ -28,37 +32,127 @@ at ``EA / MIN_STIFF_LENGTH`` for very short free lengths.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from cubix_mission.errors import CubixError
 from cubix_mission.robot import WireParams
 
-__all__ = ["SimError", "WireSet", "MIN_STIFF_LENGTH"]
+__all__ = [
+    "SimError",
+    "WireSet",
+    "MIN_STIFF_LENGTH",
+    "compute_wire_state",
+    "WIRE_ATTACHED",
+    "WIRE_BROKEN",
+    "WIRE_ACTIVE",
+    "WIRE_BROKE_NOW",
+]
 
 Array = NDArray[np.float64]
 
-_ONES3 = np.ones(3)
-
 #: Free lengths below this use its stiffness, ``EA / 0.05`` = 6e5 N/m [m].
 MIN_STIFF_LENGTH = 0.05
+
+#: rows of the (4, m) bool ``WireSet.flags``: tied, broken, taut and pulling, broke this step
+WIRE_ATTACHED, WIRE_BROKEN, WIRE_ACTIVE, WIRE_BROKE_NOW = 0, 1, 2, 3
+#: entries of the float ``WireSet.kernel_params``: EA [N], damping [N s], breaking strength [N],
+#: shortest stiff length [m], fault factor on EA
+P_EA, P_DAMPING, P_BREAKING, P_MIN_LENGTH, P_STIFFNESS_SCALE = 0, 1, 2, 3, 4
+NUM_WIRE_PARAMS = 5
 
 
 class SimError(CubixError, ValueError):
     """A simulator request that cannot be carried out (bad winch, out of reach, ...)."""
 
 
+@njit(cache=True)
+def compute_wire_state(
+    R, p, twist, L0, L0_rate, exits, anchors, flags, params,
+    W, lengths, stiffness, damping, stretch, tensions,
+):  # fmt: skip
+    """Geometry, stiffness, damping and tensions of every transmitting wire (module docstring).
+
+    Args:
+        R (3, 3), p (3,): body pose; twist (6,): ``[v; omega]`` [m/s, rad/s].
+        L0, L0_rate (m,): free lengths [m] and their rates [m/s].
+        exits (m, 3): exit points in body [m]; anchors (2, m, 3): anchor positions
+            [m] and velocities [m/s] in world.
+        flags (4, m) bool: rows ``WIRE_*``; ``WIRE_ACTIVE`` is written.
+        params: ``P_*`` entries.
+
+    Writes ``W`` (6, m), ``lengths``, ``stiffness``, ``damping``, ``stretch`` and
+    ``tensions`` (m,); a wire that does not transmit (untied or broken) gets a
+    zero column, zero tension and is not active. Returns whether any wire
+    transmits.
+    """
+    m = exits.shape[0]
+    EA = params[P_EA] * params[P_STIFFNESS_SCALE]
+    any_wire = False
+    for i in range(m):
+        transmitting = flags[WIRE_ATTACHED, i] and not flags[WIRE_BROKEN, i]
+        if not transmitting:
+            for r in range(6):
+                W[r, i] = 0.0
+            tensions[i] = 0.0
+            flags[WIRE_ACTIVE, i] = False
+            continue
+        any_wire = True
+        # d_b = R^T (a - p) - b, in body axes; s = R d_b / L, moment arm b x s_b rotated
+        ax, ay, az = anchors[0, i, 0] - p[0], anchors[0, i, 1] - p[1], anchors[0, i, 2] - p[2]
+        bx, by, bz = exits[i, 0], exits[i, 1], exits[i, 2]
+        dx = ax * R[0, 0] + ay * R[1, 0] + az * R[2, 0] - bx
+        dy = ax * R[0, 1] + ay * R[1, 1] + az * R[2, 1] - by
+        dz = ax * R[0, 2] + ay * R[1, 2] + az * R[2, 2] - bz
+        L = math.sqrt(dx * dx + dy * dy + dz * dz)
+        lengths[i] = L
+        norm = max(L, 1e-9)
+        dx, dy, dz = dx / norm, dy / norm, dz / norm
+        mx, my, mz = by * dz - bz * dy, bz * dx - bx * dz, bx * dy - by * dx
+        for r in range(3):
+            W[r, i] = R[r, 0] * dx + R[r, 1] * dy + R[r, 2] * dz
+            W[3 + r, i] = R[r, 0] * mx + R[r, 1] * my + R[r, 2] * mz
+        twist_rate = 0.0
+        for r in range(6):
+            twist_rate += twist[r] * W[r, i]
+        anchor_rate = 0.0
+        for r in range(3):
+            anchor_rate += W[r, i] * anchors[1, i, r]
+        rate = -twist_rate + anchor_rate
+        inv_l0 = 1.0 / max(L0[i], params[P_MIN_LENGTH])
+        k = EA * inv_l0
+        c = params[P_DAMPING] * inv_l0
+        e = L - L0[i]
+        stiffness[i], damping[i], stretch[i] = k, c, e
+        raw = k * e + c * (rate - L0_rate[i])
+        active = e > 0.0 and raw > 0.0
+        flags[WIRE_ACTIVE, i] = active
+        tensions[i] = raw if active else 0.0
+    return any_wire
+
+
 class WireSet:
-    """All wires of one body, vectorised over winches.
+    """All wires of one body: the arrays the physics kernel reads and writes.
 
     Args:
         exit_points_in_body: (m, 3) exit points [m].
         wire: wire material parameters.
 
-    After :meth:`update`, the per-wire arrays hold the current step's values:
-    :attr:`directions` (``s_i``, world), :attr:`lengths` (``L_i``), :attr:`W`
-    (6, m, paper eq. 1), :attr:`stiffness`, :attr:`damping`, :attr:`stretch`,
-    :attr:`tensions` and :attr:`active` (transmitting and taut).
+    State (mutated in place by the kernel; views stay valid):
+        :attr:`forces` (2, m) with the views :attr:`tensions` [N] and
+        :attr:`break_tensions` (the tension a wire broke at [N]), :attr:`flags` (4, m)
+        bool with the views
+        :attr:`attached`, :attr:`broken`, :attr:`active`, :attr:`broke_now`,
+        :attr:`anchors` (2, m, 3) with the views :attr:`anchors_in_world` [m] and
+        :attr:`anchor_velocities_in_world` [m/s]. :attr:`kernel_params` holds the material
+        (``P_*`` entries) for the kernel, :attr:`params` the ``WireParams``.
+
+    :meth:`update` fills :attr:`W` (6, m, paper eq. 1), :attr:`lengths`,
+    :attr:`stiffness`, :attr:`damping`, :attr:`stretch`, :attr:`directions` at
+    one state (diagnostics and tests; the step keeps its own).
     """
 
     def __init__(self, exit_points_in_body: ArrayLike, wire: WireParams) -> None:
@@ -66,36 +160,47 @@ class WireSet:
         m = self.exit_points_in_body.shape[0]
         self.num_wires = m
         self.params = wire
-        self.attached = np.zeros(m, dtype=bool)
-        self.broken = np.zeros(m, dtype=bool)
-        self.anchors_in_world = np.zeros((m, 3))
-        self.anchor_velocities_in_world = np.zeros((m, 3))
-        self.stiffness_scale = 1.0  #: fault hook: EA multiplier
-        self.directions = np.zeros((m, 3))
-        self._sm = np.zeros((2 * m, 3))
-        b = self.exit_points_in_body
-        z = np.zeros(m)
-        skew = np.stack(
-            [
-                np.stack([z, -b[:, 2], b[:, 1]], axis=1),
-                np.stack([b[:, 2], z, -b[:, 0]], axis=1),
-                np.stack([-b[:, 1], b[:, 0], z], axis=1),
-            ],
-            axis=1,
-        )  # (m, 3, 3): [b_i]x
-        self._skew_exits = np.zeros((3 * m, 3 * m))  # block diagonal of the [b_i]x
-        for i in range(m):
-            self._skew_exits[3 * i : 3 * i + 3, 3 * i : 3 * i + 3] = skew[i]
-        self._anchors_moving = False
+        k = self.kernel_params = np.zeros(NUM_WIRE_PARAMS)
+        k[P_EA] = wire.axial_stiffness
+        k[P_DAMPING] = wire.axial_damping
+        k[P_BREAKING] = wire.breaking_strength
+        k[P_MIN_LENGTH] = MIN_STIFF_LENGTH
+        k[P_STIFFNESS_SCALE] = 1.0
+        self.flags = np.zeros((4, m), dtype=np.bool_)
+        self.attached = self.flags[WIRE_ATTACHED]
+        self.broken = self.flags[WIRE_BROKEN]
+        self.active = self.flags[WIRE_ACTIVE]
+        self.broke_now = self.flags[WIRE_BROKE_NOW]
+        self.anchors = np.zeros((2, m, 3))
+        self.anchors_in_world = self.anchors[0]
+        self.anchor_velocities_in_world = self.anchors[1]
+        self.forces = np.zeros((2, m))
+        self.tensions = self.forces[0]
+        self.break_tensions = self.forces[1]
         self.lengths = np.zeros(m)
         self.W = np.zeros((6, m))
         self.stiffness = np.zeros(m)
         self.damping = np.zeros(m)
         self.stretch = np.zeros(m)
-        self.tensions = np.zeros(m)
-        self.active = np.zeros(m, dtype=bool)
-        self._transmitting = np.zeros(m, dtype=bool)
-        self.any_transmitting = False
+
+    @property
+    def stiffness_scale(self) -> float:
+        """Fault hook: multiplier on ``EA``."""
+        return float(self.kernel_params[P_STIFFNESS_SCALE])
+
+    @stiffness_scale.setter
+    def stiffness_scale(self, value: float) -> None:
+        self.kernel_params[P_STIFFNESS_SCALE] = value
+
+    @property
+    def any_transmitting(self) -> bool:
+        """Whether any wire is tied and unbroken."""
+        return bool(np.any(self.attached & ~self.broken))
+
+    @property
+    def directions(self) -> Array:
+        """(m, 3) unit vectors from exit point to anchor at the last :meth:`update` [world]."""
+        return self.W[:3].T
 
     def check_winch(self, winch: int) -> int:
         """Validate a winch index; returns it as ``int``."""
@@ -130,7 +235,6 @@ class WireSet:
         i = self.check_winch(winch)
         self.attached[i] = False
         self.anchor_velocities_in_world[i] = 0.0
-        self._anchors_moving = bool(np.any(self.anchor_velocities_in_world))
         self._refresh()
 
     def move_anchor(
@@ -151,13 +255,12 @@ class WireSet:
             raise SimError(f"wire {i} is not attached; attach it before moving its anchor")
         self.anchors_in_world[i] = self.check_point(anchor_in_world)
         self.anchor_velocities_in_world[i] = np.asarray(velocity_in_world, dtype=float)
-        self._anchors_moving = bool(np.any(self.anchor_velocities_in_world))
 
     def _refresh(self) -> None:
-        self._transmitting = self.attached & ~self.broken
-        self.any_transmitting = bool(self._transmitting.any())
-        self.tensions *= self._transmitting
-        self.active &= self._transmitting
+        """Clear the tension and taut flag of wires that no longer transmit (untied, broken)."""
+        transmitting = self.attached & ~self.broken
+        self.tensions *= transmitting
+        self.active &= transmitting
 
     def distance(self, winch: int, R: Array, p: Array, anchor_in_world: ArrayLike) -> float:
         """Straight distance from the exit point of ``winch`` to a point [m]."""
@@ -173,47 +276,24 @@ class WireSet:
             twist_in_world: ``[v; omega]`` used for the damping term [m/s, rad/s].
             L0: unstretched free lengths [m]; L0_rate: their rates [m/s].
         """
-        # Geometry in body axes, then rotated: d_b = R^T (a - p) - b, s = R s_b and
-        # rho x s = R (b x s_b) (one constant skew tensor instead of per-step cross products).
-        d = (self.anchors_in_world - p) @ R
-        d -= self.exit_points_in_body
-        np.sqrt((d * d) @ _ONES3, out=self.lengths)
-        d /= np.maximum(self.lengths, 1e-9)[:, None]
-        m = self.num_wires
-        sm = self._sm
-        sm[:m] = d
-        sm[m:] = (self._skew_exits @ d.ravel()).reshape(m, 3)
-        sm_world = sm @ R.T
-        self.directions = sm_world[:m]
-        self.W[:3] = self.directions.T
-        self.W[3:] = sm_world[m:].T
-        length_rates = -(twist_in_world @ self.W)
-        if self._anchors_moving:
-            length_rates += np.einsum("ij,ij->i", self.directions, self.anchor_velocities_in_world)
-        inv_l0 = 1.0 / np.maximum(L0, MIN_STIFF_LENGTH)
-        np.multiply(self.params.axial_stiffness * self.stiffness_scale, inv_l0, out=self.stiffness)
-        np.multiply(self.params.axial_damping, inv_l0, out=self.damping)
-        np.subtract(self.lengths, L0, out=self.stretch)
-        raw = self.stiffness * self.stretch + self.damping * (length_rates - L0_rate)
-        np.logical_and(self._transmitting, self.stretch > 0.0, out=self.active)
-        self.active &= raw > 0.0
-        np.multiply(raw, self.active, out=self.tensions)
+        compute_wire_state(
+            np.ascontiguousarray(R, dtype=float),
+            np.asarray(p, dtype=float),
+            np.asarray(twist_in_world, dtype=float),
+            np.asarray(L0, dtype=float),
+            np.asarray(L0_rate, dtype=float),
+            self.exit_points_in_body,
+            self.anchors,
+            self.flags,
+            self.kernel_params,
+            self.W,
+            self.lengths,
+            self.stiffness,
+            self.damping,
+            self.stretch,
+            self.tensions,
+        )
 
     def exit_points_in_world(self, R: Array, p: Array) -> Array:
         """Exit points ``p + R b_i`` (m, 3) [m]."""
         return self.exit_points_in_body @ R.T + p
-
-    def break_overloaded(self) -> list[int]:
-        """Break every transmitting wire above the breaking strength; returns their winches."""
-        over = self._transmitting & (self.tensions > self.params.breaking_strength)
-        if not over.any():
-            return []
-        self.broken |= over
-        self._transmitting = self.attached & ~self.broken
-        self.any_transmitting = bool(self._transmitting.any())
-        return [int(i) for i in np.flatnonzero(over)]
-
-    def elastic_energy(self) -> float:
-        """``sum 1/2 k_i e_i^2`` over stretched transmitting wires [J] (diagnostics)."""
-        e = np.where(self._transmitting & (self.stretch > 0.0), self.stretch, 0.0)
-        return float(0.5 * np.sum(self.stiffness * e * e))

@@ -30,10 +30,16 @@ stiff springs are explicit and the dampers implicit (backward Euler), so:
   corner has ``c h / I`` > 2 about a horizontal axis: explicit would diverge).
 
 Rotation is drifted on SO(3) with the exponential map and re-orthonormalised
-(:func:`sim.body.rotate_by_world_rotation_vector`). A one-way element (wire,
+(:func:`sim.body.rotate_in_place`). A one-way element (wire,
 contact normal) whose implicit damping would make its force negative is
 dropped and the step re-solved; so are drums hitting an end stop, which are
 then held at the stop. The first step is a half kick ``h/2`` (leapfrog start).
+
+The step itself is the compiled :func:`sim.physics_kernel.physics_step`; the world
+owns the state arrays it mutates (``rotation``, ``position``, the velocities,
+``L0``, the wires' and winches' arrays) and turns its event flags into
+:attr:`SimWorld.events`. Those arrays are updated in place: a reference to
+``world.rotation`` follows the body (copy it to keep a pose).
 """
 
 from __future__ import annotations
@@ -51,6 +57,7 @@ from cubix_mission.spatial import matrix_from_rpy, quat_xyzw_from_matrix, transf
 from sim.body import GRAVITY, MassProperties, compute_mass_matrix
 from sim.contact import ContactModel, FreeBox, Surfaces, box_corners
 from sim.integrator import Integrator
+from sim.physics_kernel import EVENT_CONTACT_ONSET, EVENT_STOP, EVENT_WIRE_BROKE, SURFACE_ONSET
 from sim.sensors import (
     STREAM_CURRENT,
     STREAM_ODOMETRY,
@@ -147,8 +154,7 @@ class SimWorld:
         self.robot, self.environment = robot, environment
         self.seed, self.dt, self.substeps = int(seed), float(dt), substeps
         self.gravity = GRAVITY
-        self.aero_linear_damping = float(aero_linear_damping)
-        self.aero_angular_damping = float(aero_angular_damping)
+        self._aero = (float(aero_linear_damping), float(aero_angular_damping))
         m = robot.num_winches
         self.num_winches = m
         winch = true_winch if true_winch is not None else robot.winch
@@ -160,10 +166,15 @@ class SimWorld:
         self.wires = WireSet(robot.exit_points_in_body, robot.wire)
         self.winches = WinchBank(winch, robot.winch, m, friction_band=friction_band)
         self.surfaces = Surfaces(environment)
-        self.contact = ContactModel(self.surfaces, friction_band=friction_band)
-        self.model_scale = ModelScale(m)
-        #: extra wrench on the body about its centre, world axes [N, N m] (gusts, faults)
-        self.external_wrench_in_world = np.zeros(6)
+        self.contact = ContactModel(
+            self.surfaces, friction_band=friction_band, debounce=CONTACT_DEBOUNCE
+        )
+        self.model_scale = ModelScale(
+            m,
+            winch_friction=self.winches.friction_scale,
+            winch_efficiency=self.winches.efficiency_scale,
+        )
+        self._wrench = np.zeros(6)
         #: callables ``hook(t)`` run before every step (fault injection)
         self.pre_step_hooks: list = []
         self._fleet = None  # sim.fleet.DroneFleet, created by the first add_drone
@@ -172,20 +183,20 @@ class SimWorld:
         self._applied_mass_scale = 1.0
         self._props = self._body_props
         self._robot_corners = robot.corners_in_body
-        self._set_contact_points(self._robot_corners)
+        self.contact_points_in_body = self._robot_corners
         # state
         R0 = matrix_from_rpy(np.asarray(start_rpy, dtype=float))
         if start_position is None:
             lowest = float(np.min(self._robot_corners @ R0.T, axis=0)[2])
             start_position = (0.0, 0.0, environment.ground.height - lowest)
-        self.rotation = R0
-        self.position = np.array(start_position, dtype=float)
-        if self.position.shape != (3,) or not np.all(np.isfinite(self.position)):
+        self._R = np.ascontiguousarray(R0, dtype=float)
+        self._p = np.array(start_position, dtype=float)
+        if self._p.shape != (3,) or not np.all(np.isfinite(self._p)):
             raise SimError(f"start_position must be 3 finite numbers [m], got {start_position!r}")
         n = 6 + m
         self._x = np.zeros(n)  # generalized velocity at the last half step
         self._x_now = np.zeros(n)  # estimate at the current whole step
-        self.L0 = np.full(m, float(initial_payout))
+        self._L0 = np.full(m, float(initial_payout))
         self._L0_previous = self.L0.copy()
         #: (m,) wire wound round a pillar behind an anchor (sim.wrap): the encoders read
         #: L0 + offset, the paid-out length, while L0 is the free length to the anchor
@@ -193,11 +204,8 @@ class SimWorld:
         self._k = 0
         self._now = 0.0
         self._first_kick = True
-        self._mass = np.zeros((n, n))
-        self._stops = np.zeros(m, dtype=bool)
-        self._contact_last = np.full(len(self.surfaces.names), -np.inf)
-        self._touching = np.zeros(len(self.surfaces.names), dtype=bool)
-        self.contact_normal_forces = np.zeros(0)
+        self._integrator = Integrator(self)
+        self._set_contact_points(self._robot_corners)
         self.events: list[dict[str, Any]] = []
         self.payloads: dict[str, FreeBox] = {}
         for p in environment.payloads:
@@ -218,7 +226,6 @@ class SimWorld:
         self._odometry_every = max(1, round(steps))
         self.encoders = Encoders(robot.winch, encoder_counts_per_rev)
         self.current_sensor = CurrentSensor(current_noise, sensor_rng(self.seed, STREAM_CURRENT))
-        self._integrator = Integrator(self)
         self.odometry.sample(
             0.0, self.rotation, self.position, self._x[:3], self._x[3:6], delayed=False
         )
@@ -259,13 +266,73 @@ class SimWorld:
             x = self._x_now
             self.odometry.sample(self._now, self.rotation, self.position, x[:3], x[3:6])
 
+    # ------------------------------------------------------------- state
+    @property
+    def rotation(self) -> Array:
+        """Body-to-world rotation (3x3), updated in place by every step."""
+        return self._R
+
+    @rotation.setter
+    def rotation(self, value: ArrayLike) -> None:
+        self._R[:] = value
+
+    @property
+    def position(self) -> Array:
+        """Body centre [m, world], updated in place by every step."""
+        return self._p
+
+    @position.setter
+    def position(self, value: ArrayLike) -> None:
+        self._p[:] = value
+
+    @property
+    def L0(self) -> Array:
+        """(m,) unstretched free wire lengths [m], updated in place by every step."""
+        return self._L0
+
+    @L0.setter
+    def L0(self, value: ArrayLike) -> None:
+        self._L0[:] = value
+
+    @property
+    def external_wrench_in_world(self) -> Array:
+        """Extra wrench on the body about its centre, world axes [N, N m] (gusts, faults)."""
+        return self._wrench
+
+    @external_wrench_in_world.setter
+    def external_wrench_in_world(self, value: ArrayLike) -> None:
+        self._wrench[:] = value
+
+    @property
+    def aero_linear_damping(self) -> float:
+        """Air drag on the CoM velocity [N s/m]."""
+        return self._aero[0]
+
+    @aero_linear_damping.setter
+    def aero_linear_damping(self, value: float) -> None:
+        self._aero = (float(value), self._aero[1])
+        self._integrator.set_mass(self._props)
+
+    @property
+    def aero_angular_damping(self) -> float:
+        """Air drag on the angular velocity [N m s]."""
+        return self._aero[1]
+
+    @aero_angular_damping.setter
+    def aero_angular_damping(self, value: float) -> None:
+        self._aero = (self._aero[0], float(value))
+        self._integrator.set_mass(self._props)
+
     # ------------------------------------------------------------- physics
     def _apply_model_scale(self) -> None:
         s = self.model_scale
         self.wires.stiffness_scale = s.wire_stiffness
-        self.winches.friction_scale[:] = s.winch_friction
-        self.winches.efficiency_scale[:] = s.winch_efficiency
         self.contact.friction_scale = s.contact_friction
+        winches = self.winches
+        if s.winch_friction is not winches.friction_scale:  # replaced, not mutated
+            winches.friction_scale[:] = s.winch_friction
+        if s.winch_efficiency is not winches.efficiency_scale:
+            winches.efficiency_scale[:] = s.winch_efficiency
         if s.mass != self._applied_mass_scale:
             self._applied_mass_scale = s.mass
             self._update_mass_properties()
@@ -278,38 +345,36 @@ class SimWorld:
                 MassProperties(p.mass, p.hook_offset_in_body, p.inertia_about_com)
             )
         self._props = props
+        self._integrator.set_mass(props)
 
     def _set_contact_points(self, points_in_body: Array) -> None:
         self.contact_points_in_body = points_in_body
         #: bounding radius of the contact points about the body centre [m]
         self.contact_radius = float(np.max(np.linalg.norm(points_in_body, axis=1)))
+        self._integrator.set_contact_points(points_in_body)
 
     def _substep(self, h: float, t: float) -> None:
-        self._integrator.step(h)
-        wires = self.wires
-        if wires.any_transmitting:
-            for i in wires.break_overloaded():
-                self._event(t, "wire_break", winch=i, tension=float(wires.tensions[i]))
-                wires.tensions[i] = 0.0
-        stops = self._integrator.stop_reached
-        if stops.any():
-            for i in np.flatnonzero(stops):
-                kind = "end_of_wire" if self.L0[i] >= self.wire_capacity else "wire_fully_wound"
-                self._event(t, kind, winch=int(i), length=float(self.L0[i]))
-        contact = self._integrator.contact
-        if contact is not None or self._touching.any():
-            touching = np.zeros_like(self._touching)
-            if contact is not None:
-                touching[contact.surfaces] = True
-            onset = touching & ~self._touching & (t - self._contact_last >= CONTACT_DEBOUNCE)
-            if onset.any():
-                for s in np.flatnonzero(onset):
-                    self._event(t, "contact_onset", surface=self.surfaces.names[int(s)])
-            self._contact_last[touching] = t
-            self._touching = touching
+        events = self._integrator.step(h, t)
+        if events:
+            self._record_events(events, t)
         for box in self.payloads.values():
             if not box.resting:
                 box.step(h, self.surfaces, self.gravity)
+
+    def _record_events(self, events: int, t: float) -> None:
+        """Events of one step from the kernel's flags."""
+        if events & EVENT_WIRE_BROKE:
+            wires = self.wires
+            for i in np.flatnonzero(wires.broke_now):
+                tension = float(wires.break_tensions[i])
+                self._event(t, "wire_break", winch=int(i), tension=tension)
+        if events & EVENT_STOP:
+            for i in np.flatnonzero(self._integrator.stop_reached):
+                kind = "end_of_wire" if self.L0[i] >= self.wire_capacity else "wire_fully_wound"
+                self._event(t, kind, winch=int(i), length=float(self.L0[i]))
+        if events & EVENT_CONTACT_ONSET:
+            for s in np.flatnonzero(self._integrator.surface_flags[SURFACE_ONSET]):
+                self._event(t, "contact_onset", surface=self.surfaces.names[int(s)])
 
     def _event(self, t: float, kind: str, **fields: Any) -> None:
         self.events.append({"t": round(t, 9), "kind": kind, **fields})
