@@ -275,20 +275,18 @@ class CommandHandler:
         mask = msg.type_mask
         if mask & _VELOCITY_IGNORED:
             return  # position or acceleration targets: not flown by this velocity-mode vehicle
-        yaw_odom = v.drone.odometry()[1]
-        v_flu = velocity_body_flu_from_setpoint(
-            msg.coordinate_frame, np.array([msg.vx, msg.vy, msg.vz]), yaw_odom
-        )
-        if v_flu is None:
-            return
+        v_in = np.array([msg.vx, msg.vy, msg.vz], dtype=float)
         use_rate = not mask & m.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
         use_yaw = not use_rate and not mask & m.POSITION_TARGET_TYPEMASK_YAW_IGNORE
         if not (
-            np.all(np.abs(v_flu) <= MAX_SETPOINT_SPEED)  # False for NaN too
+            np.all(np.abs(v_in) <= MAX_SETPOINT_SPEED)  # False for NaN too
             and (not use_rate or abs(msg.yaw_rate) <= MAX_SETPOINT_YAW_RATE)
             and (not use_yaw or abs(msg.yaw) <= 4.0 * math.pi)
         ):
             self.ignored_setpoints += 1
+            return
+        v_flu = velocity_body_flu_from_setpoint(msg.coordinate_frame, v_in, v.drone.odometry()[1])
+        if v_flu is None:
             return
         yaw_rate = -msg.yaw_rate if use_rate else 0.0
         v.setpoint_yaw = -msg.yaw if use_yaw else None  # NED heading -> odom yaw

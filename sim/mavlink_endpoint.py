@@ -68,6 +68,7 @@ class LoopbackMavlinkEndpoint:
         self.peers: dict[tuple[str, int], float] = {}
         self.destination = (LOOPBACK, port) if self.mode == "udpout" else None
         self.destination_verified = signing_key is None
+        self.datagrams = 0  #: datagrams received (all of them)
         self.foreign_datagrams = 0  #: datagrams from off loopback or from a stranger (udpout)
         self.bad_packets = 0  #: unparsable, bad CRC, unsigned or wrongly signed packets
         self.parse_errors = 0  #: exceptions from the parser (counted, not raised)
@@ -146,6 +147,7 @@ class LoopbackMavlinkEndpoint:
             except OSError:
                 self.send_errors += 1  # e.g. ICMP port unreachable reported on receive
                 break
+            self.datagrams += 1
             if not self.accepts_source(addr):
                 self.foreign_datagrams += 1
                 continue

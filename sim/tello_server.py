@@ -107,6 +107,7 @@ class SimTelloServer:
         self.state_port = state_port
         self.client_timeout = float(client_timeout)
         self.handler_errors = 0  #: datagrams or loop steps that raised (caught, counted)
+        self.datagrams = 0  #: datagrams received (all of them)
         self.refused_datagrams = 0  #: from non-controllers, non-ASCII or too long
         self.foreign_datagrams = 0  #: from a non-loopback source (dropped)
         self._t_error_log = -math.inf
@@ -220,6 +221,7 @@ class SimTelloServer:
             log.debug("tello send to %s failed: %s", addr, e)
 
     def _on_datagram(self, data: bytes, addr) -> None:
+        self.datagrams += 1
         if not is_loopback_source(addr):
             self.foreign_datagrams += 1
             return
