@@ -61,6 +61,11 @@ Arrays (``m`` winches, ``n = 6 + m``, ``c`` contact points, ``s`` surfaces):
 
 Returns a bit set of events: :data:`EVENT_WIRE_BROKE`, :data:`EVENT_STOP`,
 :data:`EVENT_CONTACT_ONSET`; the flag arrays say which.
+
+Caveat (numba issue #1833): the on-disk cache of :func:`physics_step` is keyed on
+this file only; an edit of a callee in ``sim/body.py``, ``sim/wires.py``,
+``sim/winches.py`` or ``sim/contact.py`` is not seen until this file changes
+(touch it, or delete ``sim/__pycache__/*.nb*``).
 """
 
 from __future__ import annotations
