@@ -285,6 +285,7 @@ def test_latency_queue_delivers_the_newest_available_sample_once():
     # never read: the ring keeps the newest samples, the oldest are dropped
     for k in range(4, 100):
         odometry.sample(k * 0.005, np.eye(3), np.array([k, 0.0, 0.0]), zeros, zeros)
+    assert odometry.latest(0.49).t == pytest.approx(95 * 0.005)  # available at 0.487
     assert odometry.latest(10.0).t == pytest.approx(99 * 0.005)
     assert odometry.latest_array[11] == pytest.approx(99 + 0.02)  # camera 2 cm ahead (x)
     assert odometry.poll(10.0) < 100  # dropped ones were never delivered
