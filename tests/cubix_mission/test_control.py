@@ -1,17 +1,30 @@
-"""Pose controller: gravity compensation, PID sign, anti-windup, currents."""
+"""Pose controller: gravity compensation, PID sign, anti-windup, currents; the fused
+compiled kernel against an independent composition of the reference implementations."""
 
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import quadprog
+from numba import njit
 
+from cubix_mission import control_kernels as ck
 from cubix_mission.control import DirectTensionController, PidGains, PoseController
+from cubix_mission.control_kernels import log_so3_kernel, pose_control_kernel
 from cubix_mission.dynamics import GRAVITY, BodyModel
 from cubix_mission.interfaces import RobotState, WinchMode
-from cubix_mission.kinematics import wire_matrix
+from cubix_mission.kinematics import wire_lengths, wire_matrix
 from cubix_mission.layouts import frame_8wire_layout
 from cubix_mission.robot import load_robot
-from cubix_mission.spatial import matrix_from_rpy, quat_xyzw_from_matrix, transform_from
+from cubix_mission.spatial import (
+    exp_so3,
+    log_so3,
+    matrix_from_quat_xyzw,
+    matrix_from_rpy,
+    quat_xyzw_from_matrix,
+    transform_from,
+)
+from cubix_mission.tension import TensionStatus
 from cubix_mission.winch import WinchCompensator, current_from_tension, tension_from_current
 
 ROBOT = load_robot()
@@ -162,3 +175,251 @@ def test_command_covers_all_winches_and_direct_tension():
         PoseController(ROBOT, layout, rate_hz=0)
     with pytest.raises(ValueError, match="kp"):
         PoseController(ROBOT, layout, gains=PidGains(kp=-1))
+
+
+# -- the fused kernel against an independent composition -------------------------------------
+
+
+def reference_tensions(W, w, weight, lo, hi):
+    """Eq. 2 by quadprog (an independent QP solver)."""
+    m = W.shape[1]
+    G = np.eye(m) + (W.T * weight) @ W
+    C = np.hstack([np.eye(m), -np.eye(m)])
+    b = np.concatenate([np.full(m, lo), np.full(m, -hi)])
+    return quadprog.solve_qp(G, (W.T * weight) @ w, C, b)[0].clip(lo, hi)
+
+
+def random_tick(rng, scale=1.0):
+    R = matrix_from_rpy(rng.uniform(-0.15, 0.15, 3))
+    p = rng.uniform([-0.1, -0.15, 0.35], [0.1, 0.15, 0.7])
+    state = RobotState(
+        t=0.0,
+        position_in_world=p,
+        quat_xyzw=quat_xyzw_from_matrix(R) * rng.uniform(0.5, 2.0),  # normalised inside
+        linear_velocity_in_world=rng.normal(0, 0.1, 3),
+        angular_velocity_in_world=rng.normal(0, 0.3, 3),
+        wire_lengths=np.zeros(8),
+        wire_speeds=rng.normal(0, 0.1, 8),
+        winch_currents=np.zeros(8),
+    )
+    ref = SimpleNamespace(
+        position=p + rng.normal(0, 0.005 * scale, 3),
+        rotation=exp_so3(rng.normal(0, 0.02 * scale, 3)) @ R,
+        linear_velocity=rng.normal(0, 0.1, 3),
+        angular_velocity=rng.normal(0, 0.3, 3),
+        linear_acceleration=rng.normal(0, 0.5, 3),
+        angular_acceleration=rng.normal(0, 1.0, 3),
+    )
+    return state, ref
+
+
+def expected_tick(ctrl, body, state, ref, integral):
+    """The pose tick composed from the references: spatial.log_so3, pinocchio gravity and
+    spatial inertia (BodyModel), kinematics.wire_matrix, finite differences of
+    kinematics.wire_lengths for the wire rates, quadprog for eq. 2, eq. 3 from the winch
+    parameters."""
+    g, wp, layout = ctrl.gains, ROBOT.winch, ctrl.layout
+    R = matrix_from_quat_xyzw(state.quat_xyzw)
+    p = state.position_in_world
+    e = np.concatenate([ref.position - p, log_so3(ref.rotation @ R.T)])
+    ev = np.concatenate(
+        [
+            ref.linear_velocity - state.linear_velocity_in_world,
+            ref.angular_velocity - state.angular_velocity_in_world,
+        ]
+    )
+    acc = np.concatenate([ref.linear_acceleration, ref.angular_acceleration])
+    kp = np.array([g.kp] * 3 + [g.kp_rot] * 3)
+    ki = np.array([g.ki] * 3 + [g.ki_rot] * 3)
+    kd = np.array([g.kd] * 3 + [g.kd_rot] * 3)
+    fb = kp * e + ki * integral + kd * ev + body.spatial_inertia_in_world(R) @ acc
+    gravity = body.gravity_wrench(R, p)
+    w_ref = fb + gravity
+    b = layout.exit_points(ROBOT.exit_points_in_body)
+    a = layout.anchors_in_world
+    W = wire_matrix(transform_from(R, p), b, a)
+
+    def lengths(t):
+        Rt = exp_so3(ref.angular_velocity * t + 0.5 * ref.angular_acceleration * t * t) @ R
+        pt = p + ref.linear_velocity * t + 0.5 * ref.linear_acceleration * t * t
+        return wire_lengths(transform_from(Rt, pt), b, a)
+
+    h = 1e-4
+    lm, l0, lp = lengths(-h), lengths(0.0), lengths(h)
+    ldot, ldd = (lp - lm) / (2 * h), (lp - 2 * l0 + lm) / (h * h)
+    f = reference_tensions(W, w_ref, ctrl.solver.weight, ctrl.f_min, ctrl.f_max)
+    v = state.wire_speeds[list(layout.winches)]
+    f_final = (
+        f
+        - wp.inertia_at_wire * ldd
+        - wp.friction_coulomb * np.tanh(v / 0.005)
+        - wp.friction_viscous * v
+        + g.wire_damping * (v - ldot)
+    )
+    amps = wp.drum_radius / (
+        wp.efficiency_pulley * wp.efficiency_gear * wp.gear_ratio * wp.torque_constant
+    )
+    raw = amps * f_final
+    clamped = np.abs(raw) > wp.current_limit
+    currents = raw.clip(-wp.current_limit, wp.current_limit)
+    residual = w_ref - W @ f
+    optimal = np.linalg.norm(residual[:3]) <= 0.05 and np.linalg.norm(residual[3:]) <= 0.005
+    integrating = optimal and not (f >= ctrl.f_max - 1e-6 * ctrl.f_max).any() and not clamped.any()
+    lim = np.array([g.integral_limit] * 3 + [g.integral_limit_rot] * 3)
+    new_integral = np.clip(integral + e * ctrl.dt, -lim, lim) if integrating else integral
+    return SimpleNamespace(
+        e=e, fb=fb, gravity=gravity, w_ref=w_ref, W=W, ldot=ldot, ldd=ldd, f=f,
+        f_final=f_final, currents=currents, clamped=clamped, optimal=optimal,
+        integrating=integrating, integral=new_integral, residual=residual,
+    )  # fmt: skip
+
+
+def check_tick(ctrl, body, state, ref, scale_ok=True):
+    before = ctrl.integral.copy()
+    exp = expected_tick(ctrl, body, state, ref, before)
+    cmd = ctrl.step(state, ref)
+    out = ctrl.output
+    W_out = ctrl.kernel_arrays[5]
+    np.testing.assert_allclose(out.error, exp.e, atol=1e-12)
+    np.testing.assert_allclose(out.gravity, exp.gravity, atol=1e-9)
+    np.testing.assert_allclose(out.feedback, exp.fb, atol=1e-9)
+    np.testing.assert_allclose(out.reference, exp.w_ref, atol=1e-9)
+    np.testing.assert_allclose(ctrl.wire_matrix, exp.W, atol=1e-12)
+    np.testing.assert_allclose(W_out[ck.W_RATE_REF], exp.ldot, atol=1e-7)
+    np.testing.assert_allclose(W_out[ck.W_ACCELERATION_REF], exp.ldd, atol=2e-5)
+    np.testing.assert_allclose(out.tension_reference, exp.f, atol=1e-6, rtol=0)
+    np.testing.assert_allclose(out.tension.residual, exp.residual, atol=1e-5)
+    np.testing.assert_allclose(out.tension_final, exp.f_final, atol=1e-3)
+    np.testing.assert_allclose(out.currents, exp.currents, atol=1e-5)
+    np.testing.assert_array_equal(out.clamped, exp.clamped)
+    assert (out.tension.status is TensionStatus.OPTIMAL) == exp.optimal
+    assert out.integrating == exp.integrating
+    np.testing.assert_allclose(ctrl.integral, exp.integral, atol=1e-12)
+    np.testing.assert_allclose(cmd.currents[list(ctrl.layout.winches)], exp.currents, atol=1e-5)
+    return exp
+
+
+@pytest.mark.parametrize("solver", ["active_set", "osqp", "quadprog"])
+def test_kernel_matches_independent_composition(solver):
+    rng = np.random.default_rng(77)
+    ctrl = PoseController(ROBOT, LAYOUT, tension_solver=solver)
+    body = BodyModel(ROBOT)
+    integrated = saturated = 0
+    for k in range(120):
+        if k == 60:  # a hooked payload changes mass, CoM and inertia
+            ctrl.set_payload(1.0, np.array([0.02, -0.01, -0.23]), np.eye(3) * 2e-3)
+            body.set_payload(1.0, np.array([0.02, -0.01, -0.23]), np.eye(3) * 2e-3)
+        state, ref = random_tick(rng, scale=30.0 if k % 5 == 4 else 1.0)
+        exp = check_tick(ctrl, body, state, ref)
+        integrated += exp.integrating
+        saturated += not exp.optimal or exp.clamped.any()
+    assert integrated > 30 and saturated > 5  # both branches of the anti-windup seen
+
+
+def test_four_wire_layout_and_the_fallback_to_osqp():
+    rng = np.random.default_rng(78)
+    sub = type(LAYOUT)((0, 2, 5, 7), LAYOUT.anchors_in_world[[0, 2, 5, 7]])
+    for layout in (sub, LAYOUT):
+        ctrl = PoseController(ROBOT, layout)
+        ctrl.kernel_arrays[0][ck.P_QP_MAX_ITER] = 1  # most ticks cannot finish: OSQP takes over
+        body = BodyModel(ROBOT)
+        solvers = []
+        for _ in range(40):
+            state, ref = random_tick(rng)
+            check_tick(ctrl, body, state, ref)
+            solvers.append(ctrl.output.tension.solver)
+        assert ctrl.solver.fallbacks == solvers.count("osqp") > 0
+
+
+@njit(cache=True)
+def _run_ticks(params, wires, inputs, memory, out, wire_out, flags, work, currents):
+    """A compiled caller of the fused kernel (the batched loop's situation)."""
+    for k in range(inputs.shape[0]):
+        code = pose_control_kernel(params, wires, inputs[k], memory, out, wire_out, flags, work)
+        if code < 0:
+            return k
+        currents[k] = wire_out[ck.W_CURRENT]
+    return inputs.shape[0]
+
+
+def test_fused_kernel_is_callable_from_compiled_code():
+    rng = np.random.default_rng(79)
+    ticks = [random_tick(rng) for _ in range(30)]
+    ctrl, twin = PoseController(ROBOT, LAYOUT), PoseController(ROBOT, LAYOUT)
+    inputs = np.zeros((30, ck.NUM_INPUTS + ROBOT.num_winches))
+    for k, (s, r) in enumerate(ticks):
+        inputs[k, :13] = np.concatenate(
+            [s.position_in_world, s.quat_xyzw, s.linear_velocity_in_world]
+            + [s.angular_velocity_in_world]
+        )
+        inputs[k, 13:37] = np.concatenate(
+            [r.position, r.rotation.ravel(), r.linear_velocity, r.angular_velocity]
+            + [r.linear_acceleration, r.angular_acceleration]
+        )
+        inputs[k, 37:] = s.wire_speeds
+    currents = np.zeros((30, 8))
+    params, wires, _, memory, out, wire_out, flags, work = ctrl.kernel_arrays
+    assert _run_ticks(params, wires, inputs, memory, out, wire_out, flags, work, currents) == 30
+    for k, (s, r) in enumerate(ticks):
+        np.testing.assert_array_equal(twin.step(s, r).currents, currents[k])
+    np.testing.assert_array_equal(twin.integral, ctrl.integral)
+
+
+def test_log_so3_kernel_matches_spatial():
+    rng = np.random.default_rng(80)
+    out = np.empty(3)
+    axes = rng.normal(size=(200, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate(
+        [rng.uniform(0, np.pi, 150), [0.0, 1e-9, 1e-7, 2e-6, np.pi, np.pi - 1e-5]]
+        + [np.pi - 2e-4 * rng.uniform(size=44)]
+    )
+    for axis, angle in zip(axes, angles, strict=True):
+        R = exp_so3(axis * angle)
+        log_so3_kernel(R, out)
+        np.testing.assert_allclose(out, log_so3(R), atol=1e-12)
+
+
+def test_direct_tension_kernel_matches_formula_and_damping_is_live():
+    rng = np.random.default_rng(81)
+    sub = type(LAYOUT)((1, 3, 5, 7), LAYOUT.anchors_in_world[[1, 3, 5, 7]])
+    ctrl = DirectTensionController(ROBOT, sub, damping=20.0)
+    wp = ROBOT.winch
+    for k in range(20):
+        if k == 10:
+            ctrl.compensator.damping = 55.0  # what RunContext.set_tension_damping does
+        targets = rng.uniform(-50, 400, 4)
+        speeds = rng.normal(0, 0.2, 8)
+        state = state_at([0, 0, 0.5], speeds=speeds)
+        cmd = ctrl.step(state, targets)
+        v = speeds[[1, 3, 5, 7]]
+        f = targets.clip(ROBOT.f_min, ROBOT.f_max)
+        damping = 20.0 if k < 10 else 55.0
+        f_final = f - wp.friction_coulomb * np.tanh(v / 0.005) - wp.friction_viscous * v
+        f_final += damping * v
+        raw = current_from_tension(wp, f_final)
+        np.testing.assert_allclose(ctrl.output.tension_reference, f, atol=1e-12)
+        np.testing.assert_allclose(ctrl.output.tension_final, f_final, atol=1e-9)
+        np.testing.assert_allclose(cmd.currents[[1, 3, 5, 7]], raw.clip(-3.0, 3.0), atol=1e-12)
+        np.testing.assert_array_equal(ctrl.output.clamped, np.abs(raw) > wp.current_limit)
+    with pytest.raises(ValueError, match="4 finite numbers"):
+        ctrl.step(state, [1.0, np.nan, 2.0, 3.0])
+    with pytest.raises(ValueError, match="damping must be finite"):
+        ctrl.compensator.damping = -1.0
+
+
+def test_bad_state_raises_clearly():
+    ctrl = PoseController(ROBOT, LAYOUT)
+    p0 = np.array([0.0, 0.0, 0.5])
+    with pytest.raises(ValueError, match="must be finite with a non-zero quaternion"):
+        ctrl.step(state_at([np.nan, 0, 0.5]), ref_at(p0))
+    bad = state_at(p0)
+    bad.quat_xyzw = np.zeros(4)
+    with pytest.raises(ValueError, match="non-zero quaternion"):
+        ctrl.step(bad, ref_at(p0))
+    with pytest.raises(ValueError, match="wrong shape"):
+        ctrl.step(state_at(p0, speeds=np.zeros(7)), ref_at(p0))
+    with pytest.raises(ValueError, match="zero length"):
+        ctrl.step(state_at(LAYOUT.anchors_in_world[0] - ROBOT.exit_points_in_body[0]), ref_at(p0))
+    ctrl.step(state_at(p0), ref_at(p0))  # a rejected tick leaves the controller usable
+    assert ctrl.output.tension.status is TensionStatus.OPTIMAL
