@@ -1,6 +1,7 @@
-"""Tension distribution side by side: the configured OSQP setup, an exact dense QP
-(quadprog), and the closed-form / improved closed-form methods of the cable-robot
-literature (Pott et al. 2009; Pott 2013) as baselines, plus the capacity margin.
+"""Tension distribution side by side: the compiled active-set method (the default),
+the configured OSQP setup, an exact dense QP (quadprog), and the closed-form /
+improved closed-form methods of the cable-robot literature (Pott et al. 2009;
+Pott 2013) as baselines, plus the capacity margin.
 
 The closed-form methods solve a different problem, ``min ||f - f_m||`` subject to
 ``W f = w`` with ``f_m = (f_min + f_max) / 2`` (the improved method fixes the most
@@ -77,18 +78,19 @@ def _cases(n: int):
 def run(quick: bool = False) -> list[dict]:
     n = 300 if quick else 2000
     cases = _cases(n)
-    osqp = TensionSolver(8, F_MIN, F_MAX, method="osqp")
     exact = TensionSolver(8, F_MIN, F_MAX, method="quadprog")
     reference = [exact.solve(W, w).tensions for W, w in cases]
     rows = []
-    t = time_calls(lambda i: osqp.solve(*cases[i % n]), n)
-    diff = max(
-        np.abs(osqp.solve(W, w).tensions - f).max()
-        for (W, w), f in zip(cases, reference, strict=True)
-    )
-    rows.append(row("tension_osqp_m8", t, "<= 30 us", f"max |f - f_exact| {diff:.1e} N"))
+    for method, goal in (("active_set", "<= 5 us"), ("osqp", "")):
+        solver = TensionSolver(8, F_MIN, F_MAX, method=method)
+        t = time_calls(lambda i, s=solver: s.solve(*cases[i % n]), n)
+        diff = max(
+            np.abs(solver.solve(W, w).tensions - f).max()
+            for (W, w), f in zip(cases, reference, strict=True)
+        )
+        rows.append(row(f"tension_{method}_m8", t, goal, f"max |f - f_quadprog| {diff:.1e} N"))
     t = time_calls(lambda i: exact.solve(*cases[i % n]), n)
-    rows.append(row("tension_quadprog_m8", t, "<= 30 us", "exact reference"))
+    rows.append(row("tension_quadprog_m8", t, "", "exact reference"))
     for name, method in (
         ("closed_form", closed_form),
         ("improved_closed_form", improved_closed_form),
