@@ -25,6 +25,7 @@ from pathlib import Path
 
 from cubix_mission import __version__
 from cubix_mission.errors import CubixError, LogError, MissionError
+from cubix_mission.launcher import STOP_SIGNALS, StartupInterrupted, startup_signal
 from cubix_mission.review.report import add_review_parser, run_review
 from cubix_mission.sim_drone_cli import add_sim_drone_parser, run_sim_drone
 
@@ -85,6 +86,9 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_OK
     try:
         return _dispatch(parser, args, argv)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_STOPPED
     except BrokenPipeError:
         # The reader of our output went away (`| head`): finish quietly; the run
         # itself already completed and closed its log.
@@ -127,14 +131,32 @@ def _check(args) -> int:
     return EXIT_OK if report.flyable else EXIT_FAILED
 
 
+def _install_stop_handlers(handler) -> None:
+    for s in STOP_SIGNALS:
+        signal.signal(s, handler)
+
+
 def _run(args, argv) -> int:
+    # Until the executor owns the robot, a stop signal simply ends the command.
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    _install_stop_handlers(startup_signal)
+    try:
+        return _run_mission(args, argv)
+    except StartupInterrupted as e:
+        print(f"stopped by {e} before the run started (nothing moved)", file=sys.stderr)
+        return EXIT_STOPPED
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _run_mission(args, argv) -> int:
     from dataclasses import replace
 
     from cubix_mission.backends import create_backend
     from cubix_mission.log import RunLogger, default_log_path, run_metadata
-    from cubix_mission.mission.executor import Executor, RunOutcome
+    from cubix_mission.mission.executor import RunOutcome
     from cubix_mission.mission.schema import load_mission
-    from cubix_mission.mission.telemetry import Telemetry
     from cubix_mission.preflight import check_mission
 
     mission = load_mission(args.mission)
@@ -185,9 +207,33 @@ def _run(args, argv) -> int:
     )
     logger = RunLogger(path, metadata=metadata)
     logger.open()
-    truth = getattr(world, "truth", None)
-    from cubix_mission.mission.drones import create_drone_links
+    try:
+        result = _execute(args, mission, backend, world, logger, path, backend_name)
+    except KeyboardInterrupt:
+        print("stopped at once (second interrupt): winches braked; log closed", file=sys.stderr)
+        return EXIT_STOPPED
+    finally:
+        # nothing may interrupt closing the log
+        _install_stop_handlers(signal.SIG_IGN)
+        try:
+            logger.close()
+        except OSError as e:
+            print(f"error: the log {path} could not be closed: {e}", file=sys.stderr)
+    _print_summary(result, path, quiet=args.quiet)
+    return {
+        RunOutcome.SUCCEEDED: EXIT_OK,
+        RunOutcome.FAILED: EXIT_FAILED,
+        RunOutcome.STOPPED: EXIT_STOPPED,
+    }[result.outcome]
 
+
+def _execute(args, mission, backend, world, logger, path, backend_name):
+    """Build the executor, hand it the stop signals, run."""
+    from cubix_mission.mission.drones import create_drone_links
+    from cubix_mission.mission.executor import Executor
+    from cubix_mission.mission.telemetry import Telemetry
+
+    truth = getattr(world, "truth", None)
     executor = Executor(
         mission,
         backend,
@@ -201,32 +247,19 @@ def _run(args, argv) -> int:
     def on_signal(signum, frame):
         interrupts["n"] += 1
         if interrupts["n"] > 1:
-            logger.close()
+            # a second signal: no more holding; brake at once, close the log, leave
+            executor.emergency_brake(f"second signal {signal.Signals(signum).name}")
             raise KeyboardInterrupt
         executor.request_stop(signal.Signals(signum).name)
 
-    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    _install_stop_handlers(on_signal)
     if not args.quiet:
         print(
             f"running {mission.name} ({len(mission.steps)} steps) on {backend_name}, "
             f"seed {mission.seed}; log: {path}",
             flush=True,
         )
-    try:
-        result = executor.run()
-    except KeyboardInterrupt:
-        print("stopped at once (second interrupt); log closed", file=sys.stderr)
-        return EXIT_STOPPED
-    finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
-        logger.close()
-    _print_summary(result, path, quiet=args.quiet)
-    return {
-        RunOutcome.SUCCEEDED: EXIT_OK,
-        RunOutcome.FAILED: EXIT_FAILED,
-        RunOutcome.STOPPED: EXIT_STOPPED,
-    }[result.outcome]
+    return executor.run()
 
 
 def _drone_names(mission) -> list[str]:

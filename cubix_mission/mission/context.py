@@ -106,6 +106,8 @@ class RunContext:
         self.tension_controller: DirectTensionController | None = None
         self.last_command: WinchCommand | None = None
         self.stop_requested: str | None = None
+        #: set by the executor's safe stop: every winch braked, carried ones included
+        self.safe_stopped = False
         self._layout: WireLayout | None = None
         #: drone name -> cubix_mission.mission.drones.DroneRuntime (set by the executor)
         self.drones: dict[str, Any] = {}
@@ -275,7 +277,7 @@ class RunContext:
             cmd = self.tension_controller.step(state, targets)
         else:
             cmd = WinchCommand.hold(n)
-        if self.carried:
+        if self.carried and not self.safe_stopped:
             self.pay_out_carried(cmd)
         self.last_command = cmd
         return cmd

@@ -145,10 +145,26 @@ class Executor:
             mission.control.rate_hz, mission.log.state_rate_hz
         )
         self._timing: list[float] = []
+        #: a failure that ends the run whatever the step's policy (the log cannot be written)
+        self._fatal: str | None = None
 
     def request_stop(self, reason: str) -> None:
         """Ask the run to stop safely at the next tick (signal-handler safe)."""
         self.ctx.stop_requested = reason
+
+    def emergency_brake(self, reason: str) -> None:
+        """Brake every winch now, without the safe stop's hold (a second stop signal),
+        and record why; never raises."""
+        ctx = self.ctx
+        ctx.safe_stopped = True
+        ctx.brake()
+        self._send_brake()
+        ctx.fault("safe_stop", "executor", f"emergency brake (all winches braked): {reason}")
+        if self.telemetry is not None:
+            try:
+                self.telemetry.tick(ctx, ctx.last_command, force=True)
+            except Exception as e:  # noqa: BLE001 - the log may be what failed
+                log.error("could not log the emergency brake: %s", e)
 
     # -- main loop -------------------------------------------------------------------------
     def run(self) -> RunResult:
@@ -191,6 +207,9 @@ class Executor:
                     }
                 )
                 break
+            if self._fatal is not None:
+                outcome, message = RunOutcome.FAILED, self._fatal
+                break
             if ctx.stop_requested:
                 outcome, message = RunOutcome.STOPPED, f"stopped: {ctx.stop_requested}"
                 break
@@ -206,15 +225,23 @@ class Executor:
                 )
                 outcome, message = RunOutcome.FAILED, "mission exceeded max_duration"
                 break
+        if outcome is RunOutcome.SUCCEEDED:
+            # a finished mission keeps its last mode briefly so the log shows the end state
+            try:
+                self._hold_for(0.2)
+            except Exception as e:  # noqa: BLE001 - still ends in the safe state
+                outcome, message = RunOutcome.FAILED, f"internal error after the last step: {e}"
+        if outcome is RunOutcome.SUCCEEDED and self._fatal is not None:
+            outcome, message = RunOutcome.FAILED, self._fatal
         if outcome is not RunOutcome.SUCCEEDED:
             self._safe_stop(message)
-        else:
-            # a finished mission keeps its last mode briefly so the log shows the end state
-            self._hold_for(0.2)
         if any(r["status"] == "failed" for r in records) and outcome is RunOutcome.SUCCEEDED:
             message = "all required steps succeeded (some failures were allowed to continue)"
         for rt in ctx.drones.values():
-            rt.close()
+            try:
+                rt.close()
+            except Exception as e:  # noqa: BLE001 - the run is over; report, don't raise
+                log.error("closing drone %s: %s", rt.name, e)
         return RunResult(
             outcome,
             message,
@@ -291,8 +318,21 @@ class Executor:
             ctx.brake()
             fault = fault or slow
         if self.telemetry is not None:
-            self.telemetry.tick(ctx, ctx.last_command)
+            try:
+                self.telemetry.tick(ctx, ctx.last_command)
+            except Exception as e:  # noqa: BLE001 - a full disk must not take the robot down
+                fault = fault or self._log_failed(e)
         return fault
+
+    def _log_failed(self, error: Exception) -> Fault:
+        """The log cannot be written (disk full, I/O error): stop logging, stop the robot.
+        The fault is kept in the run result; the log is closed best-effort by its owner."""
+        self.telemetry = None
+        message = f"log write failed: {type(error).__name__}: {error}"
+        self._fatal = self._fatal or message
+        log.error("%s; stopping the robot", message)
+        self.ctx.brake()
+        return self.ctx.fault("log_write_failed", "log", message, severity="fatal")
 
     def _control_cycle(self, n: int) -> Fault | None:
         """``n`` control ticks; returns the first fault a per-tick monitor raised (the
@@ -328,18 +368,52 @@ class Executor:
             self._tick(None)
 
     def _safe_stop(self, reason: str) -> None:
-        """Brake every drum and keep logging for a moment so the log shows the result."""
+        """Brake every drum, carried wires included, tell the drones to hover, and keep
+        logging for a moment so the log shows the result.
+
+        It cannot fail: the brake command goes to the backend first and directly; an
+        exception while holding (a backend that cannot read, a broken log) ends the
+        hold with the drums braked and is recorded, never raised."""
         ctx = self.ctx
+        ctx.safe_stopped = True
         ctx.brake()
+        self._send_brake()
         for rt in ctx.drones.values():
-            rt.pilot.fly(None)  # drones hover where they are (their wires tether them)
+            try:
+                rt.pilot.fly(None)  # drones hover where they are (their wires tether them)
+            except Exception as e:  # noqa: BLE001 - the winches are braked already
+                log.error("drone %s did not take the hover command: %s", rt.name, e)
         ctx.fault(
             "safe_stop",
             "executor",
             f"safe stop (all winches braked): {reason}",
             severity="warning" if ctx.stop_requested else "error",
         )
-        self._hold_for(0.5)
+        try:
+            self._hold_for(0.5)
+        except Exception as e:  # noqa: BLE001 - e.g. a non-finite state after a huge gust
+            self._send_brake()
+            log.error("error while holding the safe stop: %s", e)
+            ctx.fault(
+                "safe_stop_error",
+                "executor",
+                f"error while holding the safe stop (winches braked): {type(e).__name__}: {e}",
+            )
+            if self.telemetry is not None:
+                try:
+                    self.telemetry.tick(ctx, ctx.last_command, force=True)
+                except Exception as e2:  # noqa: BLE001
+                    self._log_failed(e2)
+
+    def _send_brake(self) -> None:
+        """Command every winch braked, straight to the backend (best effort)."""
+        ctx = self.ctx
+        cmd = WinchCommand.hold(ctx.robot.num_winches)
+        try:
+            ctx.backend.command(cmd)
+            ctx.last_command = cmd
+        except Exception as e:  # noqa: BLE001 - nothing more can be done from here
+            log.critical("the brake command was refused by the backend: %s", e)
 
     # -- monitors ------------------------------------------------------------------------------
     def _monitor_fast(self, cmd: WinchCommand) -> Fault | None:
@@ -533,4 +607,7 @@ class Executor:
     def _step_event(self, spec: StepSpec, status: str, message: str, attempt: int) -> None:
         log.info("step %s %s %s", spec.name, status, message)
         if self.telemetry is not None:
-            self.telemetry.step_event(self.ctx.clock.now(), spec, status, message, attempt)
+            try:
+                self.telemetry.step_event(self.ctx.clock.now(), spec, status, message, attempt)
+            except Exception as e:  # noqa: BLE001 - see _tick
+                self._log_failed(e)

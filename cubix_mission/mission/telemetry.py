@@ -112,7 +112,9 @@ class Telemetry:
             "/log", t, log_message(t, level, text + (f": {message}" if message else ""))
         )
 
-    def tick(self, ctx: RunContext, cmd: WinchCommand) -> None:
+    def tick(self, ctx: RunContext, cmd: WinchCommand, force: bool = False) -> None:
+        """Write what is due at the context's time (``force``: the control topics now,
+        whatever their rate: the last record of a run that had to stop)."""
         t = ctx.clock.now()
         w = self.logger.write
         for f in ctx.pending_faults:
@@ -141,7 +143,7 @@ class Telemetry:
         if not self._static_written:
             w("/scene/static", t, static_scene(t, self.mission.environment))
             self._static_written = True
-        if self._state.due(t):
+        if self._state.due(t) or force:
             self._control(ctx, cmd, t)
             if self.truth is not None:
                 self.last_truth = truth_message(self.truth())
