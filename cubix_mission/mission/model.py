@@ -109,7 +109,7 @@ class ControlSpec:
     f_min: float | None = None
     f_max: float | None = None
     feedforward: bool = True
-    tension_solver: str = "osqp"
+    tension_solver: str = "active_set"
     tension_damping: float = 0.0
     payout_tension: float = 0.15
 

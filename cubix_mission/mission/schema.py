@@ -132,7 +132,7 @@ def _control(r: Reader) -> ControlSpec:
     if f_min is not None and f_max is not None and f_min >= f_max:
         c.error(f"f_min ({f_min} N) must be below f_max ({f_max} N)", "f_min")
     feedforward = c.boolean("feedforward", True)
-    solver = c.string("tension_solver", "osqp", choices=["osqp", "quadprog"])
+    solver = c.string("tension_solver", "active_set", choices=["active_set", "osqp", "quadprog"])
     damping = c.number("tension_damping", 0.0, lo=0.0, hi=1000.0, unit="N s/m")
     payout = c.number("payout_tension", 0.15, lo=0.0, hi=5.0, unit="N")
     gains = PidGains()
