@@ -42,7 +42,6 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
-from filterpy.kalman import KalmanFilter
 
 from cubix_mission.environment import Pillar
 from cubix_mission.errors import ConfigError
@@ -202,6 +201,10 @@ class PillarEstimator:
         self.config = config or EstimatorConfig()
         self._body_from_camera = np.linalg.inv(np.asarray(transform_camera_to_body, float))
         c = self.config
+        # imported here: filterpy pulls in scipy.stats (about a second), which a mission
+        # without drones never needs
+        from filterpy.kalman import KalmanFilter
+
         kf = KalmanFilter(dim_x=4, dim_z=4)
         kf.x = np.array([*np.asarray(prior_position, float), float(prior_yaw)]).reshape(4, 1)
         kf.P = np.diag([c.prior_position**2] * 3 + [c.prior_yaw**2])
