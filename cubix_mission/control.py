@@ -52,9 +52,9 @@ from cubix_mission.interfaces import RobotState, WinchCommand, WinchMode
 from cubix_mission.kinematics import WireLayout
 from cubix_mission.robot import Robot
 from cubix_mission.tension import (
-    _STATUSES,
     SOLVER_NAMES,
     STATUS_FAILED,
+    TENSION_STATUSES,
     TensionSolution,
     TensionSolver,
     TensionStatus,
@@ -66,7 +66,7 @@ __all__ = ["PidGains", "PoseController", "DirectTensionController", "ControlOutp
 
 Array = NDArray[np.float64]
 
-_STATUS_CODES = {status: code for code, status in enumerate(_STATUSES)}
+_STATUS_CODES = {status: code for code, status in enumerate(TENSION_STATUSES)}
 _SOLVER_CODES = {name: code for code, name in enumerate(SOLVER_NAMES)}
 
 
@@ -142,6 +142,16 @@ class _KernelBuffers:
         currents = np.zeros(self.num_winches)
         currents[self.winch_index] = self.wire_out[ck.W_CURRENT]
         return WinchCommand(currents, self.modes.copy(), info={"control": output})
+
+
+def _warm_up(kernel: Any, args: tuple[Array, ...], inputs: int | None) -> None:
+    """Call ``kernel`` once on copies of its arguments (a unit quaternion as input), so
+    that compiling or loading it from numba's cache happens at construction, not on
+    the first control tick."""
+    scratch = [a.copy() for a in args]
+    if inputs is not None:
+        scratch[inputs][ck.I_QUAT + 3] = 1.0
+    kernel(*scratch)
 
 
 def _bounds(robot: Robot, f_min: float | None, f_max: float | None) -> tuple[float, float]:
@@ -257,6 +267,10 @@ class PoseController:
         self._x_ref_acceleration = x[ck.I_REF_ACCELERATION : ck.I_REF_ACCELERATION + 3]
         self._x_ref_alpha = x[ck.I_REF_ALPHA : ck.I_REF_ALPHA + 3]
         self._args = (buf.params, buf.wires, x, self.memory, o, wo, fl, self.work)
+        _warm_up(ck.pose_control_kernel, self._args, 2)
+        _warm_up(ck.pose_wrench_kernel, self._args[:6], 2)
+        a = self._args
+        _warm_up(ck.pose_finish_kernel, (a[0], a[1], a[3], a[4], a[5], a[6]), None)
 
     # -- set-up ------------------------------------------------------------------------------
     def _load_body(self) -> None:
@@ -340,7 +354,7 @@ class PoseController:
             self._finish_with(sol)
             solve_time = time.perf_counter() - t0
         o, sol = self.out, self._tension
-        sol.status = _STATUSES[int(o[ck.O_STATUS])]
+        sol.status = TENSION_STATUSES[int(o[ck.O_STATUS])]
         sol.solve_time = solve_time
         sol.iterations = int(o[ck.O_ITERATIONS])
         sol.solver = SOLVER_NAMES[int(o[ck.O_SOLVER])]
@@ -414,6 +428,7 @@ class DirectTensionController:
             clamped=buf.flags[ck.F_CLAMPED],
         )
         self._args = (buf.params, buf.wires, buf.inputs, self._targets, wo, buf.flags)
+        _warm_up(ck.direct_tension_kernel, self._args, None)
 
     @property
     def kernel_arrays(self) -> tuple[Array, ...]:

@@ -111,7 +111,7 @@ RESIDUAL_MOMENT_TOL = 0.005
 #: Iteration cap of the compiled active-set method (it needs 1-3 warm-started).
 DEFAULT_QP_MAX_ITER = 100
 
-# Status codes of the compiled functions (index into _STATUSES).
+# Status codes of the compiled functions (index into TENSION_STATUSES).
 STATUS_OPTIMAL = 0
 STATUS_UNREACHABLE = 1
 STATUS_INACCURATE = 2
@@ -138,7 +138,8 @@ class TensionStatus(enum.Enum):
     INACCURATE = "inaccurate"  #: OSQP stopped early (iterations / time); best effort
 
 
-_STATUSES = (TensionStatus.OPTIMAL, TensionStatus.UNREACHABLE, TensionStatus.INACCURATE)
+#: TensionStatus by status code of the compiled functions.
+TENSION_STATUSES = (TensionStatus.OPTIMAL, TensionStatus.UNREACHABLE, TensionStatus.INACCURATE)
 
 
 @dataclass
@@ -612,7 +613,7 @@ class TensionSolver:
                     residual,
                     flags[0],
                     flags[1],
-                    _STATUSES[status],
+                    TENSION_STATUSES[status],
                     solve_time,
                     iters,
                     "active_set",
@@ -699,5 +700,13 @@ class TensionSolver:
             W, w, self.f_min, self.f_max, f, achieved, residual, flags[0], flags[1]
         )
         return TensionSolution(
-            f, achieved, residual, flags[0], flags[1], _STATUSES[status], solve_time, iters, solver
+            f,
+            achieved,
+            residual,
+            flags[0],
+            flags[1],
+            TENSION_STATUSES[status],
+            solve_time,
+            iters,
+            solver,
         )
