@@ -38,6 +38,8 @@ from cubix_mission.errors import ConfigError, CubixError
 
 __all__ = [
     "CameraIntrinsics",
+    "GUIDANCE_CAMERA_RATE_HZ",
+    "GUIDANCE_CAMERA_SCALE",
     "InvalidImageError",
     "ROTATION_CAMERA_TO_CAMERA_FLU",
     "TRANSFORM_CAMERA_TO_CAMERA_FLU",
@@ -60,6 +62,21 @@ ROTATION_CAMERA_TO_CAMERA_FLU.setflags(write=False)
 TRANSFORM_CAMERA_TO_CAMERA_FLU = np.eye(4)
 TRANSFORM_CAMERA_TO_CAMERA_FLU[:3, :3] = ROTATION_CAMERA_TO_CAMERA_FLU
 TRANSFORM_CAMERA_TO_CAMERA_FLU.setflags(write=False)
+
+
+#: Image size of the flying anchors' guidance camera as a fraction of the Tello
+#: EDU's 960 x 720 stream: 320 x 240. Chosen by measurement (docs/apriltag.md,
+#: "Camera resolution and rate for guidance"): at 0.4-2 m from a 0.12 m tag it
+#: finds the tag in 98-100 % of frames with a median pose error under 1 mm
+#: (EDGES), for a third of the render and detection cost of 480 x 360; at
+#: 240 x 180 a fifth of the tags at 2 m are lost.
+GUIDANCE_CAMERA_SCALE = 1.0 / 3.0
+
+#: Frame rate of the guidance camera [Hz]. Tag fixes only correct the drift of
+#: the odometry the estimator runs on between frames, and arrive 0.1 s late
+#: anyway; 15 Hz gives a fix every second command tick (25 Hz) at half the
+#: frames of 30 Hz.
+GUIDANCE_CAMERA_RATE_HZ = 15.0
 
 
 class InvalidImageError(CubixError, ValueError):

@@ -48,7 +48,8 @@ __all__ = [
 ]
 
 _TAG_CELLS = 8  # 6 x 6 data bits + a 1-cell black border
-_SUPERSAMPLING = 4  # samples per pixel along each axis when drawing a tag
+_SUPERSAMPLING = 2  # samples per pixel along each axis when drawing a tag (measured: docs)
+_FINE_CELL_PX = 3.0  # tags with narrower cells [px] are sampled twice as finely
 _SUPERSAMPLED_AREA_PX = 300_000  # larger tag footprints are point-sampled (ss = 1)
 
 
@@ -233,8 +234,8 @@ class TagRenderer:
             :meth:`render` gets a noise source.
         near: near clipping distance [m].
         supersampling: samples per pixel along each axis when a tag is warped
-            (area sampling; 1: point sampling). Tags whose footprint exceeds
-            :data:`_SUPERSAMPLED_AREA_PX` are point-sampled.
+            (area sampling; 1: point sampling); doubled for tags whose
+            narrowest cell is under 3 px, 1 for footprints over 300 000 px.
     """
 
     intrinsics: CameraIntrinsics
@@ -271,12 +272,17 @@ class TagRenderer:
         if not (int(self.supersampling) == self.supersampling and 1 <= self.supersampling <= 8):
             raise ConfigError(f"supersampling must be a whole 1..8, got {self.supersampling}")
         object.__setattr__(self, "supersampling", int(self.supersampling))
-        self._counters.update(frames=0, tag_warps=0)
+        self._counters.update(frames=0, tag_warps=0, tag_warp_samples=0)
 
     @property
     def tag_warps(self) -> int:
         """Tag warps (``cv2.warpPerspective`` calls) since construction; culled tags cost none."""
         return self._counters["tag_warps"]
+
+    @property
+    def tag_warp_samples(self) -> int:
+        """Samples those warps computed (ss^2 per pixel of each tag's bounding box)."""
+        return self._counters["tag_warp_samples"]
 
     @property
     def frames(self) -> int:
@@ -507,13 +513,22 @@ class TagRenderer:
         # Area sampling: warp at ss x ss samples per pixel and average them.
         # Point sampling would lock the cell edges to the pixel grid and bias
         # sub-pixel corners by up to ~0.3 px.
-        ss = self.supersampling if w * h_px <= _SUPERSAMPLED_AREA_PX else 1
+        # Supersample where it matters: twice as finely where a cell is narrower
+        # than _FINE_CELL_PX (far or oblique tags, few pixels to warp), not at
+        # all above _SUPERSAMPLED_AREA_PX.
+        cells = _TAG_CELLS + 2 * self.quiet_zone_cells
+        pixels = item.corners
+        edges_px = np.linalg.norm(pixels - np.roll(pixels, 1, axis=0), axis=1)
+        ss = self.supersampling
+        narrowest_px = cv2.contourArea(pixels.astype(np.float32)) / float(np.max(edges_px))
+        if narrowest_px / cells < _FINE_CELL_PX:
+            ss = min(2 * ss, 8)
+        if w * h_px > _SUPERSAMPLED_AREA_PX:
+            ss = 1
         # One texel per sample along the longest edge: bilinear interpolation
         # of the binary texture then ramps over one sample, which is the
         # sample's own area coverage, and the ss x ss mean is the pixel's.
-        cells = _TAG_CELLS + 2 * self.quiet_zone_cells
-        pixels = item.corners
-        edge_px = float(np.max(np.linalg.norm(pixels - np.roll(pixels, 1, axis=0), axis=1)))
+        edge_px = float(np.max(edges_px))
         cell_px = int(np.clip(round(ss * edge_px / cells), 1, 64))
         texture = self._texture(item.tag.tag_id, cell_px)
         n_px, side = texture.shape[0], item.side
@@ -550,6 +565,7 @@ class TagRenderer:
             borderMode=cv2.BORDER_TRANSPARENT,
         )
         self._counters["tag_warps"] += 1
+        self._counters["tag_warp_samples"] += ss * w * ss * h_px
         if ss > 1:  # INTER_AREA at an integer factor is the exact block mean
             samples = cv2.resize(samples, (w, h_px), interpolation=cv2.INTER_AREA)
         region[...] = samples

@@ -8,7 +8,8 @@ back-tension and tether a drone feels are those of the current geometry.
 Random streams: drone ``k`` (in the order added) draws from
 ``default_rng(SeedSequence(seed, spawn_key=(DRONE_STREAM_BASE + k, s)))`` with
 ``s`` = :data:`STREAM_DRONE_MOTION` (gusts, odometry drift) or
-:data:`STREAM_DRONE_CAMERA` (image noise): child generators of the run seed that
+:data:`STREAM_DRONE_CAMERA` (image noise: a :class:`sim.camera.NoiseBank` drawn once
+per camera, then one crop offset per frame): child generators of the run seed that
 do not disturb the body's sensor streams (``spawn_key = (0,)``, ``(1,)``).
 """
 
@@ -126,8 +127,12 @@ class DroneFleet:
 
         Args:
             intrinsics: camera intrinsics; default Tello EDU scaled by ``camera_scale``.
-            rate_hz, latency: frame rate [Hz] and video delay [s].
-            blur_sigma, noise_sigma: renderer blur [px] and noise [grey levels].
+            rate_hz, latency: frame rate [Hz] and video delay [s]. What guidance
+                needs is measured in docs/apriltag.md
+                (:data:`drone.camera_model.GUIDANCE_CAMERA_SCALE` and ``_RATE_HZ``).
+            blur_sigma, noise_sigma: renderer blur [px] and noise [grey levels]; the
+                noise comes from a :class:`sim.camera.NoiseBank` drawn from the drone's
+                camera stream when the link is made.
         """
         if name in self.links:
             return self.links[name]
@@ -140,7 +145,7 @@ class DroneFleet:
             self.world,
             with_tags,
             without,
-            self.rng(index, STREAM_DRONE_CAMERA),
+            with_tags.noise_bank(self.rng(index, STREAM_DRONE_CAMERA)),
             rate_hz=rate_hz,
             latency=latency,
         )

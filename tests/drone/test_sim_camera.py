@@ -11,8 +11,9 @@ import pytest
 from cubix_mission.environment import AprilTagPlacement, Pillar
 from cubix_mission.errors import ConfigError
 from drone.apriltag import TagDetector
-from drone.camera_model import CameraIntrinsics, tello_edu_intrinsics
+from drone.camera_model import GUIDANCE_CAMERA_SCALE, CameraIntrinsics, tello_edu_intrinsics
 from sim.camera import (
+    NoiseBank,
     PlacedTag,
     Surface,
     TagRenderer,
@@ -20,9 +21,10 @@ from sim.camera import (
     sample_camera_views,
     tag_transforms_for_pillar,
 )
-from tests.drone.geometry import look_at, tag_pose
+from tests.drone.geometry import look_at, rotation_error_deg, tag_pose
 
 SMALL = tello_edu_intrinsics().scaled(0.5)  # 480 x 360
+GUIDANCE = tello_edu_intrinsics().scaled(GUIDANCE_CAMERA_SCALE)  # 320 x 240
 
 
 def _corners_in_tag(size: float) -> np.ndarray:
@@ -220,11 +222,162 @@ def test_bad_tag_placements_raise(placement, match):
         ({"tags": [(1, -0.1, np.eye(4))]}, "size must be positive"),
         ({"tags": [(1, 0.1, np.eye(3))]}, "transform must be 4x4"),
         ({"tags": [], "noise_sigma": -1.0}, "noise_sigma must be >= 0"),
+        ({"tags": [], "supersampling": 0}, "supersampling must be a whole 1..8, got 0"),
     ],
 )
 def test_bad_renderer_configuration_raises(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         TagRenderer(SMALL, **kwargs)
+
+
+def test_pose_error_at_the_guidance_camera_is_within_the_documented_bound():
+    """docs/apriltag.md (camera resolution and rate): at 320 x 240, 0.4-2 m from a
+    0.12 m tag on a pillar face, the tag is found in >= 95 % of frames, >= 85 % give
+    a pose, median error < 3 mm and < 1 deg against the rendered truth."""
+    assert (GUIDANCE.width, GUIDANCE.height) == (320, 240)
+    pillar = Pillar(
+        "p",
+        np.array([0.0, 1.4]),
+        np.array([0.35, 0.70]),
+        0.6,
+        2.6,
+        (AprilTagPlacement(0, "+x", 0.12, 1.77),),
+    )
+    (tag,) = tag_transforms_for_pillar(pillar)
+    renderer = TagRenderer(GUIDANCE, [tag], pillar_surfaces(pillar))
+    detector = TagDetector(GUIDANCE, 0.12)
+    rng = np.random.default_rng(5)
+    views = sample_camera_views(rng, tag.transform_tag_to_world, 40, distance_range=(0.4, 2.0))
+    noise = renderer.noise_bank(np.random.default_rng(1))
+    found, t_err, r_err = 0, [], []
+    for view in views:
+        detections = detector.detect(renderer.render(view, noise))
+        found += [d.tag_id for d in detections] == [0]
+        for d in (d for d in detections if d.ok):
+            truth = np.linalg.inv(view) @ tag.transform_tag_to_world
+            T = d.transform_tag_to_camera
+            t_err.append(np.linalg.norm(T[:3, 3] - truth[:3, 3]))
+            r_err.append(rotation_error_deg(T[:3, :3], truth[:3, :3]))
+    assert found >= 0.95 * len(views)
+    assert len(t_err) >= 0.85 * len(views)
+    assert np.median(t_err) < 0.003
+    assert np.median(r_err) < 1.0
+
+
+def test_culled_tags_cost_no_warp_and_a_visible_tag_one_over_its_bounding_box():
+    T_tag = tag_pose([0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    tag = PlacedTag(0, 0.15, T_tag)
+    renderer = TagRenderer(SMALL, [tag], blur_sigma=0.0)
+    empty = TagRenderer(SMALL, [], blur_sigma=0.0)
+    # Facing the tag but turned 60 deg away: the tag is outside the 55 deg field of view.
+    for away in (
+        look_at([1.0, 0.0, 1.0], [1.0 - math.cos(1.05), math.sin(1.05), 1.0]),
+        look_at([1.0, 0.0, 1.0], [0.0, 0.0, 2.2]),  # tag below the image
+        look_at([-1.0, 0.0, 1.0], [0.0, 0.0, 1.0]),  # behind the tag
+    ):
+        before = renderer.tag_warps
+        np.testing.assert_array_equal(renderer.render(away), empty.render(away))
+        assert renderer.tag_warps == before
+    view = look_at([1.0, 0.1, 1.1], [0.0, 0.0, 1.0])
+    before, samples = renderer.tag_warps, renderer.tag_warp_samples
+    drawn = renderer.render(view).astype(int) - empty.render(view)
+    assert renderer.tag_warps == before + 1
+    # the warp covered the bounding box of the tag's square with its quiet zone
+    # (10 / 8 of the tag), not the frame, and changed nothing outside it
+    quiet = PlacedTag(0, 0.15 * 10 / 8, T_tag)
+    corners = renderer.tag_corners_in_image(quiet, view)
+    box = np.prod(np.ptp(corners, axis=0) + 2.0)
+    ss = renderer.supersampling
+    assert 0 < renderer.tag_warp_samples - samples <= ss * ss * box < SMALL.width * SMALL.height
+    v, u = np.nonzero(drawn)
+    assert u.min() >= corners[:, 0].min() - 1 and u.max() <= corners[:, 0].max() + 1
+    assert v.min() >= corners[:, 1].min() - 1 and v.max() <= corners[:, 1].max() + 1
+    # half in the image: still one warp, and the visible half detected at the border
+    edge = look_at([1.0, 0.0, 1.0], [0.0, -0.5, 1.0])
+    before = renderer.tag_warps
+    assert np.any(renderer.render(edge) != empty.render(edge))
+    assert renderer.tag_warps == before + 1
+
+
+def test_occlusion_does_not_depend_on_the_order_things_are_listed():
+    """Painter's order comes from depth, not from the lists: a near wall half hides a
+    tag on a far wall and carries a tag of its own; listed either way, the same image."""
+    far = Surface(1.0, 1.0, tag_pose([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]))
+    near = Surface(0.3, 0.3, tag_pose([0.5, 0.45, 1.0], [1.0, 0.0, 0.0]))
+    tag_far = PlacedTag(3, 0.15, tag_pose([0.0, 0.45, 1.0], [1.0, 0.0, 0.0]))
+    tag_near = PlacedTag(4, 0.08, tag_pose([0.5, 0.4, 1.0], [1.0, 0.0, 0.0]))
+    view = look_at([1.5, 0.0, 1.0], [0.0, 0.0, 1.0])
+    kw = {"blur_sigma": 0.0}
+    a = TagRenderer(SMALL, [tag_far, tag_near], [far, near], **kw).render(view)
+    b = TagRenderer(SMALL, [tag_near, tag_far], [near, far], **kw).render(view)
+    np.testing.assert_array_equal(a, b)
+    # the near wall hides the far tag: on it, only the wall and its own tag show
+    renderer = TagRenderer(SMALL, [tag_near], [near], **kw)
+    on_near = renderer.render(view)
+    inside = on_near != TagRenderer(SMALL, [], [], **kw).render(view)
+    np.testing.assert_array_equal(a[inside], on_near[inside])
+    # ... and the far tag shows beside it
+    only_far = TagRenderer(SMALL, [tag_far], [far], **kw).render(view)
+    beside = ~inside & (only_far != TagRenderer(SMALL, [], [far], **kw).render(view))
+    assert beside.sum() > 500
+    np.testing.assert_array_equal(a[beside], only_far[beside])
+
+
+def test_noise_bank_same_seed_same_frames_different_seed_different():
+    T_tag = tag_pose([0.0, 0.0, 1.0], [1.0, 0.0, 0.0])
+    renderer = TagRenderer(SMALL, [PlacedTag(0, 0.15, T_tag)], noise_sigma=3.0)
+    view = look_at([1.2, 0.1, 1.1], [0.0, 0.0, 1.0])
+
+    def frames(seed):
+        bank = renderer.noise_bank(np.random.default_rng(seed))
+        return [renderer.render(view, bank) for _ in range(5)]
+
+    a, b, c = frames(42), frames(42), frames(43)
+    for x, y, z in zip(a, b, c, strict=True):
+        np.testing.assert_array_equal(x, y)
+        assert np.any(x != z)
+    # each frame has its own noise, of the configured sigma
+    clean = renderer.render(view).astype(float)
+    assert all(np.any(a[0] != f) for f in a[1:])
+    assert (a[0] - clean).std() == pytest.approx(3.0, rel=0.1)
+    assert (a[0] - clean).mean() == pytest.approx(0.0, abs=0.1)
+
+
+def test_noise_bank_is_drawn_once_then_one_offset_per_frame():
+    rng, reference = np.random.default_rng(7), np.random.default_rng(7)
+    bank = NoiseBank(rng, (240, 320), 2.0, count=3, pad=8)
+    images = reference.standard_normal((3, 248, 328), dtype=np.float32) * np.float32(2.0)
+    np.testing.assert_array_equal(bank.images, images)
+    for _ in range(4):
+        k, dy, dx = reference.integers(0, (3, 9, 9))
+        np.testing.assert_array_equal(bank.next(), images[k, dy : dy + 240, dx : dx + 320])
+    renderer = TagRenderer(SMALL, [])
+    with pytest.raises(ConfigError, match=r"noise bank is \(240, 320\) px .* make it with"):
+        renderer.render(np.eye(4), bank)
+
+
+def test_fleet_cameras_draw_their_noise_bank_from_the_run_seed():
+    from cubix_mission.environment import Environment
+    from cubix_mission.robot import load_robot
+    from sim import SimWorld
+
+    pillar = Pillar("p", np.array([0.0, 1.4]), np.array([0.35, 0.70]), 0.6, 2.6)
+
+    def first_frames(seed):
+        world = SimWorld(load_robot("cubix"), Environment(pillars=(pillar,)), seed=seed)
+        world.add_drone("d", (0.6, 1.4, 0.0), math.pi)
+        link = world.create_drone_link("d", camera_scale=0.25, latency=0.0)
+        link.connect()
+        out = []
+        for k in range(3):
+            world.sleep_until(0.05 + k / link.rate_hz)
+            out.append(link.frame().image)
+        return out
+
+    a, b, c = first_frames(0), first_frames(0), first_frames(1)
+    for x, y, z in zip(a, b, c, strict=True):
+        np.testing.assert_array_equal(x, y)
+        assert np.any(x != z)
 
 
 def test_render_rejects_a_bad_pose():
