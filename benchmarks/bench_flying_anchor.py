@@ -15,6 +15,7 @@ from cubix_mission.environment import AprilTagPlacement, Environment, Pillar
 from cubix_mission.interfaces import WinchMode
 from cubix_mission.robot import load_robot
 from drone.apriltag import TagDetector
+from drone.camera_model import GUIDANCE_CAMERA_RATE_HZ, GUIDANCE_CAMERA_SCALE
 from drone.estimator import TagMap
 from drone.pilot import Pilot
 from sim import SimWorld
@@ -45,38 +46,68 @@ def _camera_pose(drone: SimDrone) -> np.ndarray:
     return drone.transform_camera_to_world_at(drone.t)
 
 
-def run(quick: bool = False) -> list[dict]:
-    n = 20 if quick else 100
+#: (camera scale, frame rate [Hz]) of the old default (missions before issue 12) and
+#: of the one guidance needs (drone.camera_model, measured in docs/apriltag.md)
+CAMERAS = {
+    "old_default": (0.5, 30.0),
+    "guidance_default": (GUIDANCE_CAMERA_SCALE, GUIDANCE_CAMERA_RATE_HZ),
+}
+PILOT_RATE_HZ = 25.0  # a pilot takes at most one frame per command tick
+
+
+def _camera_rows(n: int, pose: np.ndarray) -> list[dict]:
+    """Render and detect per frame at each size; camera CPU per simulated second."""
     results = []
-    drone = SimDrone((0.6, 1.4, 1.75), math.pi)  # facing the +x face's tag from 0.43 m
-    pose = _camera_pose(drone)
-    rng = np.random.default_rng(0)
-    for scale in (1.0, 0.5, 0.25):
+    per_frame_us = {}
+    for scale in (1.0, 0.5, 1.0 / 3.0, 0.25):
         intrinsics = SimDroneLink.default_intrinsics(scale)
         renderer = TagRenderer(
             intrinsics, tag_transforms_for_pillar(PILLAR), pillar_surfaces(PILLAR)
         )
+        noise = renderer.noise_bank(np.random.default_rng(0))  # as the drones' cameras
         detector = TagDetector(intrinsics, 0.12)
-        renderer.render(pose, rng)
+        renderer.render(pose, noise)
         render_ns, detect_ns = [], []
         for _ in range(n):
             t0 = time.perf_counter_ns()
-            image = renderer.render(pose, rng)
+            image = renderer.render(pose, noise)
             t1 = time.perf_counter_ns()
             detections = detector.detect(image)
             render_ns.append(t1 - t0)
             detect_ns.append(time.perf_counter_ns() - t1)
         size = f"{intrinsics.width}x{intrinsics.height}"
         seen = sum(d.ok for d in detections)
-        results.append(_stats(f"sim_camera_frame_{size}", render_ns, "pillar faces and tags"))
-        results.append(
-            _stats(
-                f"tag_detect_{size}",
-                detect_ns,
-                f"EDGES refinement, {seen} tags accepted",
-                "<= 33000 us (30 Hz)",
-            )
+        render_row = _stats(f"sim_camera_frame_{size}", render_ns, "pillar faces and tags")
+        detect_row = _stats(
+            f"tag_detect_{size}",
+            detect_ns,
+            f"EDGES refinement, {seen} tags accepted",
+            "<= 33000 us (30 Hz)",
         )
+        results += [render_row, detect_row]
+        per_frame_us[scale] = render_row["median_us"] + detect_row["median_us"]
+    for label, (scale, rate_hz) in CAMERAS.items():
+        intrinsics = SimDroneLink.default_intrinsics(scale)
+        frames_per_second = min(rate_hz, PILOT_RATE_HZ)
+        results.append(
+            {
+                "name": f"camera_cpu_per_sim_second_{label}",
+                "value": 2 * frames_per_second * per_frame_us[scale] / 1e3,
+                "unit": "ms",
+                "goal": "<= 40 ms (a fifth of the 5x real-time budget)",
+                "note": (
+                    f"2 drones, {intrinsics.width}x{intrinsics.height} at {rate_hz:g} Hz "
+                    f"({frames_per_second:g} frames/s each): render + detect medians"
+                ),
+            }
+        )
+    return results
+
+
+def run(quick: bool = False) -> list[dict]:
+    n = 20 if quick else 100
+    drone = SimDrone((0.6, 1.4, 1.75), math.pi)  # facing the +x face's tag from 0.43 m
+    results = _camera_rows(n, _camera_pose(drone))
     # one pilot tick at 480 x 360 (state, frame, detection, fusion, guidance, command)
     world = SimWorld(load_robot("cubix"), Environment(pillars=(PILLAR,)), seed=0)
     sim_drone = world.add_drone("d", (0.6, 1.4, 0.0), math.pi, hover_height=1.75)
@@ -122,7 +153,10 @@ def run(quick: bool = False) -> list[dict]:
 
 if __name__ == "__main__":
     for row in run():
+        if "value" in row:
+            print(f"{row['name']:<44} {row['value']:9.1f} {row['unit']}  {row['note']}")
+            continue
         print(
-            f"{row['name']:<28} median {row['median_us']:9.1f} us  p99 {row['p99_us']:9.1f} us"
+            f"{row['name']:<44} median {row['median_us']:9.1f} us  p99 {row['p99_us']:9.1f} us"
             f"  {row.get('note', '')}"
         )

@@ -13,10 +13,15 @@ plane point ``(x, y, 0)`` to the pixel
 
 a homography, so each tag texture is drawn with ``cv2.warpPerspective`` from
 texture pixels through ``K [r1 r2 t] A`` (``A``: texture pixel -> plane metres,
-pixel centres at integers). Occlusion is a z-buffer: each pixel keeps the
-nearest plane, whose depth along the optical axis is ``z = (n . t) / (n . K^-1 (u, v, 1))``.
+pixel centres at integers), over the tag's bounding box only. Faces and tags
+facing away, behind the near plane or outside the image are culled before any
+pixel work. Occlusion is painter's order: for each pair of polygons whose
+outlines overlap, the plane depths ``z = (n . t) / (n . K^-1 (u, v, 1))`` on
+one ray through the overlap say which is drawn over the other.
 Distortion, when the intrinsics have some, is applied afterwards by
-resampling the ideal image at the undistorted position of every pixel.
+resampling the ideal image at the undistorted position of every pixel. Sensor
+noise comes from a :class:`NoiseBank` drawn once per camera. Cost and the
+measurements behind the defaults: docs/apriltag.md.
 
 Tag frame (as in :mod:`drone.apriltag`): origin at the tag centre, z out of
 the face, x to the tag's right and y up as seen when looking at the tag. The
@@ -39,6 +44,7 @@ from cubix_mission.errors import ConfigError
 from drone.camera_model import CameraIntrinsics
 
 __all__ = [
+    "NoiseBank",
     "PlacedTag",
     "Surface",
     "TagRenderer",
