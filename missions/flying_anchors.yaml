@@ -69,12 +69,12 @@ drones:
     link: {type: sim}
     start: {position: [0.5, 0.4, 0.0], yaw_deg: 90}
     carries: w_a
-    camera: {scale: 0.5, rate_hz: 30, latency: 0.1}
+    camera: {latency: 0.1}
   - name: d_b
     link: {type: sim}
     start: {position: [-0.5, -0.4, 0.0], yaw_deg: -90}
     carries: w_b
-    camera: {scale: 0.5, rate_hz: 30, latency: 0.1}
+    camera: {latency: 0.1}
 
 steps:
   - parallel:

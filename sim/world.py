@@ -45,6 +45,7 @@ owns the state arrays it mutates (``rotation``, ``position``, the velocities,
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -175,6 +176,11 @@ class SimWorld:
             winch_efficiency=self.winches.efficiency_scale,
         )
         self._wrench = np.zeros(6)
+        #: keep simulated time from running ahead of wall time: set for missions whose
+        #: drones fly over MAVLink or Tello links, whose timeouts are wall time
+        #: (a link lost for 1 s of wall time must not be 10 s of simulated time)
+        self.real_time_pacing = False
+        self._wall_start: float | None = None
         #: callables ``hook(t)`` run before every step (fault injection)
         self.pre_step_hooks: list = []
         self._fleet = None  # sim.fleet.DroneFleet, created by the first add_drone
@@ -247,6 +253,17 @@ class SimWorld:
             self.step()
         if self._now < t:
             self._now = float(t)
+        if self.real_time_pacing:
+            self._pace()
+
+    def _pace(self) -> None:
+        """Hold simulated time at or behind wall time (protocol links run on wall time)."""
+        now = time.monotonic()
+        if self._wall_start is None:
+            self._wall_start = now - self._now
+        ahead = self._wall_start + self._now - now
+        if ahead > 0.0:
+            time.sleep(ahead)
 
     def step(self) -> None:
         """Advance one ``dt``: physics (``substeps``), events, sensor sampling."""

@@ -125,8 +125,17 @@ def create_drone_link(spec: DroneSpec, mission: Mission, world: Any = None) -> D
 
 
 def create_drone_links(mission: Mission, world: Any = None) -> dict[str, DroneLink]:
-    """The links of all the mission's drones, by name."""
-    return {d.name: create_drone_link(d, mission, world) for d in mission.drones}
+    """The links of all the mission's drones, by name.
+
+    A protocol link (MAVLink, Tello) runs on wall time: its timeouts and rates
+    are seconds of the wall clock. A simulated world that would run faster than
+    that is paced to real time (``world.real_time_pacing``), as hardware would be.
+    """
+    links = {d.name: create_drone_link(d, mission, world) for d in mission.drones}
+    protocol = any(d.link in PROTOCOL_LINK_TYPES for d in mission.drones)
+    if protocol and hasattr(world, "real_time_pacing"):
+        world.real_time_pacing = True
+    return links
 
 
 def _xyz(v) -> list[float]:

@@ -15,6 +15,7 @@ import numpy as np
 from cubix_mission.control import PidGains
 from cubix_mission.environment import Environment
 from cubix_mission.robot import Robot
+from drone.camera_model import GUIDANCE_CAMERA_RATE_HZ, GUIDANCE_CAMERA_SCALE
 
 __all__ = [
     "OnFailure",
@@ -170,8 +171,8 @@ class CameraSpec:
         refinement: AprilTag corner refinement (``drone.apriltag.Refinement``).
     """
 
-    scale: float = 0.5
-    rate_hz: float = 30.0
+    scale: float = GUIDANCE_CAMERA_SCALE  #: 320 x 240, measured: docs/apriltag.md
+    rate_hz: float = GUIDANCE_CAMERA_RATE_HZ
     latency: float = 0.1
     position_in_body: tuple[float, float, float] = (0.05, 0.0, 0.0)
     pitch: float = 0.0
