@@ -40,29 +40,39 @@ def _run(path: Path, log: Path | None) -> tuple[float, float, list[float]]:
         )
         logger.open()
         telemetry = Telemetry(logger, mission, world.truth)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     result = Executor(mission, backend, world, site=world, telemetry=telemetry).run()
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if logger is not None:
         logger.close()
-    return result.duration, wall, result.control_step_us
+    return result.duration, wall, cpu
 
 
 def run(quick: bool = False) -> list[dict]:
     rows = []
-    goals = {"frame_8wire": ">= 20x real time", "flying_anchors": ">= 2x real time"}
+    goals = {"frame_8wire": ">= 30x", "outdoor_trees": ">= 50x", "flying_anchors": ">= 5x"}
     for path in sorted(MISSIONS.glob("*.yaml")):
         if quick and path.stem != "outdoor_trees":
             continue
         with tempfile.TemporaryDirectory() as tmp:
-            sim_logged, wall_logged, _ = _run(path, Path(tmp) / "run.mcap")
+            sim_logged, wall_logged, cpu_logged = _run(path, Path(tmp) / "run.mcap")
         sim_bare, wall_bare, _ = _run(path, None)
+        rows.append(
+            {
+                "name": f"mission_{path.stem}_realtime_factor_per_cpu",
+                "value": sim_logged / cpu_logged,
+                "unit": "simulated s per CPU s",
+                "goal": goals.get(path.stem, ""),
+                "note": f"{sim_logged:.1f} s simulated in {cpu_logged:.1f} CPU s (process time: "
+                "stable on a shared machine), logging on",
+            }
+        )
         rows.append(
             {
                 "name": f"mission_{path.stem}_realtime_factor",
                 "value": sim_logged / wall_logged,
                 "unit": "x real time",
-                "goal": goals.get(path.stem, ""),
+                "goal": "",
                 "note": f"{sim_logged:.1f} s simulated in {wall_logged:.1f} s wall, logging on",
             }
         )
