@@ -176,10 +176,11 @@ class SimWorld:
             winch_efficiency=self.winches.efficiency_scale,
         )
         self._wrench = np.zeros(6)
-        #: keep simulated time from running ahead of wall time: set for missions whose
-        #: drones fly over MAVLink or Tello links, whose timeouts are wall time
-        #: (a link lost for 1 s of wall time must not be 10 s of simulated time)
-        self.real_time_pacing = False
+        #: at most this many simulated seconds per wall second (0: as fast as it can):
+        #: set for missions whose drones fly over MAVLink or Tello links, whose timeouts
+        #: are wall time (a link lost for 1 s of wall time must not become 10 s of
+        #: simulated time, longer than the sim-time guidance timeouts)
+        self.real_time_pacing = 0.0
         self._wall_start: float | None = None
         #: callables ``hook(t)`` run before every step (fault injection)
         self.pre_step_hooks: list = []
@@ -253,15 +254,16 @@ class SimWorld:
             self.step()
         if self._now < t:
             self._now = float(t)
-        if self.real_time_pacing:
+        if self.real_time_pacing > 0.0:
             self._pace()
 
     def _pace(self) -> None:
-        """Hold simulated time at or behind wall time (protocol links run on wall time)."""
+        """Hold simulated time at most ``real_time_pacing`` times wall time."""
         now = time.monotonic()
+        factor = self.real_time_pacing
         if self._wall_start is None:
-            self._wall_start = now - self._now
-        ahead = self._wall_start + self._now - now
+            self._wall_start = now - self._now / factor
+        ahead = self._wall_start + self._now / factor - now
         if ahead > 0.0:
             time.sleep(ahead)
 

@@ -124,17 +124,24 @@ def create_drone_link(spec: DroneSpec, mission: Mission, world: Any = None) -> D
     return factory(spec, mission, world)
 
 
+#: fastest simulated time per wall second with protocol links (the speed the links'
+#: wall-clock timeouts were tuned at before the loop was compiled: 1.4-1.6x)
+PROTOCOL_LINK_SPEEDUP = 2.0
+
+
 def create_drone_links(mission: Mission, world: Any = None) -> dict[str, DroneLink]:
     """The links of all the mission's drones, by name.
 
     A protocol link (MAVLink, Tello) runs on wall time: its timeouts and rates
-    are seconds of the wall clock. A simulated world that would run faster than
-    that is paced to real time (``world.real_time_pacing``), as hardware would be.
+    are seconds of the wall clock. A simulated world that would run much faster
+    is paced to at most :data:`PROTOCOL_LINK_SPEEDUP` times real time
+    (``world.real_time_pacing``), so a wall-clock link timeout stays shorter than
+    the simulated-time guidance timeouts it races with.
     """
     links = {d.name: create_drone_link(d, mission, world) for d in mission.drones}
     protocol = any(d.link in PROTOCOL_LINK_TYPES for d in mission.drones)
     if protocol and hasattr(world, "real_time_pacing"):
-        world.real_time_pacing = True
+        world.real_time_pacing = PROTOCOL_LINK_SPEEDUP
     return links
 
 
