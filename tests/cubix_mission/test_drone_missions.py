@@ -38,7 +38,9 @@ def test_shipped_mission_loads_with_drones_and_expected_anchors():
     assert [d.name for d in m.drones] == ["d_a", "d_b"]
     d = m.drone("d_a")
     assert d.link == "sim" and d.carries == "w_a" and d.start_yaw == pytest.approx(math.pi / 2)
-    assert d.camera.scale == 0.5 and isinstance(d.guidance, GuidanceConfig)
+    # the camera the guidance needs (320 x 240, docs/apriltag.md), the default
+    assert d.camera.scale == pytest.approx(1 / 3) and d.camera.rate_hz == 15.0
+    assert isinstance(d.guidance, GuidanceConfig)
     # the wire from exit 0 (the cube yawed 45 deg) first touches the pillar's SE corner
     w = m.wire("w_a")
     assert w.pillar == "pillar_a"

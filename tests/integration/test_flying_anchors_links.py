@@ -45,6 +45,10 @@ WINDING_TOLERANCE = math.radians(10.0)
 ANCHOR_HEIGHT_TOLERANCE = 0.03
 BODY_TOLERANCE = 0.01
 TELLO_ESTIMATE_MAX = 0.10
+#: the Tello SDK's state stream (integer units, UDP on wall time) makes the tag estimate
+#: fused with it coarser than in-process (measured 3.0-4.7 cm p95 at the 320 x 240,
+#: 15 Hz guidance camera; 3.0 cm with the old 480 x 360 one)
+TELLO_ESTIMATE_P95 = 0.05
 
 
 def reduced_mission(tmp_path, kind: str, steps: int = 2, faults=None) -> tuple[int, LogReader]:
@@ -124,7 +128,9 @@ def test_anchor_deployed_over_protocol_link_matches_in_process_link(tmp_path, ki
     np.testing.assert_allclose(got["body"], ref["body"], atol=BODY_TOLERANCE)
     assert got["clearance"] >= CLEARANCE - CLEARANCE_TOLERANCE
     assert len(got["errors"]) > 500
-    assert np.percentile(got["errors"], 95) < ESTIMATE_P95
+    assert np.percentile(got["errors"], 95) < (
+        TELLO_ESTIMATE_P95 if kind == "tello" else ESTIMATE_P95
+    )
     assert got["errors"].max() < (TELLO_ESTIMATE_MAX if kind == "tello" else ESTIMATE_MAX)
 
 
