@@ -1,0 +1,316 @@
+"""The sections of a mission file before its steps: ``robot``, ``control``,
+``log``, ``start``, ``environment``, ``wires`` and ``faults``.
+
+Each ``parse_*`` reads one section from a :class:`~cubix_mission.yamlio.Reader`,
+records every problem on it (``file:line: field.path: message``) and returns
+the typed value (or a default / ``None`` where the section is unusable);
+:func:`cubix_mission.mission.schema.parse_mission` raises them all at once.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from cubix_mission.control import PidGains
+from cubix_mission.environment import (
+    AnchorPoint,
+    AprilTagPlacement,
+    Environment,
+    Frame,
+    Ground,
+    Payload,
+    Pillar,
+    Platform,
+    Tree,
+)
+from cubix_mission.errors import ConfigError
+from cubix_mission.layouts import corner_name
+from cubix_mission.mission.model import ControlSpec, LogSpec, PoseSpec, WireSpec
+from cubix_mission.robot import Robot, load_robot
+from cubix_mission.yamlio import Reader
+
+__all__ = [
+    "NAME_OK",
+    "parse_robot",
+    "parse_control",
+    "parse_log",
+    "parse_start",
+    "parse_environment",
+    "parse_wires",
+    "parse_faults",
+]
+
+#: characters allowed in a mission name and in the name of an environment item
+NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
+
+
+def parse_robot(r: Reader, base_dir: Path) -> Robot | None:
+    value = r.string("robot", "cubix")
+    if value is None:
+        return None
+    target: str | Path = value
+    if value.endswith((".yaml", ".yml")):
+        target = base_dir / value
+    try:
+        return load_robot(target)
+    except ConfigError as e:
+        r.error(f"robot description {value!r} is invalid: {e}", "robot")
+        return None
+
+
+def parse_control(r: Reader) -> ControlSpec:
+    c = r.section("control", required=False)
+    if c is None:
+        return ControlSpec()
+    rate = c.number("rate_hz", 1000.0, lo=10.0, hi=10000.0, unit="Hz")
+    f_min = c.number("f_min", None, lo=0.0, unit="N")
+    f_max = c.number("f_max", None, lo=0.0, lo_open=True, unit="N")
+    if f_min is not None and f_max is not None and f_min >= f_max:
+        c.error(f"f_min ({f_min} N) must be below f_max ({f_max} N)", "f_min")
+    feedforward = c.boolean("feedforward", True)
+    solver = c.string("tension_solver", "active_set", choices=["active_set", "osqp", "quadprog"])
+    damping = c.number("tension_damping", 0.0, lo=0.0, hi=1000.0, unit="N s/m")
+    payout = c.number("payout_tension", 0.15, lo=0.0, hi=5.0, unit="N")
+    gains = PidGains()
+    g = c.section("gains", required=False)
+    if g is not None:
+        values = {k: g.number(k, getattr(gains, k), lo=0.0) for k in PidGains.__dataclass_fields__}
+        g.finish()
+        if all(v is not None for v in values.values()):
+            gains = PidGains(**values)
+    c.finish()
+    return ControlSpec(
+        rate or 1000.0,
+        gains,
+        f_min,
+        f_max,
+        bool(feedforward),
+        solver or "osqp",
+        damping or 0.0,
+        0.15 if payout is None else payout,
+    )
+
+
+def parse_log(r: Reader) -> LogSpec:
+    s = r.section("log", required=False)
+    if s is None:
+        return LogSpec()
+    state = s.number("state_rate_hz", 100.0, lo=1.0, hi=10000.0, unit="Hz")
+    scene = s.number("scene_rate_hz", 10.0, lo=0.1, hi=100.0, unit="Hz")
+    s.finish()
+    return LogSpec(state or 100.0, scene or 10.0)
+
+
+def parse_start(r: Reader, size: float) -> PoseSpec:
+    s = r.section("start", required=False)
+    default_pos = [0.0, 0.0, size / 2]
+    if s is None:
+        return PoseSpec(np.array(default_pos), np.zeros(3))
+    pos = s.vector("position", 3, default_pos, unit="m")
+    rpy = s.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg")
+    s.finish()
+    return PoseSpec(np.array(pos or default_pos), np.radians(rpy or [0.0, 0.0, 0.0]))
+
+
+def _named_items(r: Reader, key: str, seen: set[str]):
+    for path, data in r.items(key, required=False):
+        item = r.sub(path, data)
+        name = item.string("name")
+        if name is not None:
+            if not name or not set(name) <= NAME_OK:
+                item.error(f"name must be letters, digits, '_' or '-', got {name!r}", "name")
+            elif name in seen:
+                item.error(f"name {name!r} is used twice in the environment", "name")
+            seen.add(name)
+        yield item, name
+
+
+def parse_environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Environment:
+    e = r.section("environment", required=False)
+    if e is None:
+        return Environment()
+    g = e.section("ground", required=False)
+    ground = Ground()
+    if g is not None:
+        ground = Ground(
+            height=g.number("height", 0.0, unit="m") or 0.0,
+            friction=g.number("friction", 0.6, lo=0.0, hi=5.0) or 0.6,
+        )
+        g.finish()
+    seen: set[str] = set()
+    frames, trees, pillars, platforms, payloads = [], [], [], [], []
+    for f, name in _named_items(e, "frames", seen):
+        origin = f.vector("origin", 3, [0.0, 0.0, 0.0], unit="m")
+        size = f.vector("size", 3, unit="m")
+        f.finish()
+        if size is not None and min(size) <= 0:
+            f.error(f"frame size must be positive, got {size}", "size")
+            size = None
+        if name and origin is not None and size is not None:
+            hx, hy, hz = 0.5 * size[0], 0.5 * size[1], size[2]
+            anchors = []
+            for k in range(8):
+                ix, iy, iz = k & 1, (k >> 1) & 1, (k >> 2) & 1
+                p = np.array(origin) + [hx if ix else -hx, hy if iy else -hy, hz if iz else 0.0]
+                anchors.append(AnchorPoint(corner_name(k), p))
+            frames.append(Frame(name, np.array(origin), np.array(size), tuple(anchors)))
+    for t, name in _named_items(e, "trees", seen):
+        pos = t.vector("position", 2, unit="m")
+        radius = t.number("radius", 0.15, lo=0.01, hi=3.0, unit="m")
+        height = t.number("height", 5.0, lo=0.1, unit="m")
+        anchors = []
+        for apath, adata in t.items("anchors"):
+            a = t.sub(apath, adata)
+            aname = a.string("name")
+            aheight = a.number("height", lo=0.0, unit="m")
+            toward = a.vector("toward", 2, list(start.position[:2]), unit="m")
+            a.finish()
+            if None in (aname, aheight, pos, radius, toward, height):
+                continue
+            if aheight > height:
+                a.error(
+                    f"anchor height {aheight} m is above the tree's height {height} m", "height"
+                )
+                continue
+            d = np.array(toward) - np.array(pos)
+            n = np.linalg.norm(d)
+            d = d / n if n > 1e-9 else np.array([1.0, 0.0])
+            p = np.array([pos[0] + radius * d[0], pos[1] + radius * d[1], aheight])
+            anchors.append(AnchorPoint(aname, p))
+        t.finish()
+        if name and pos is not None and radius is not None and height is not None:
+            trees.append(Tree(name, np.array(pos), radius, height, tuple(anchors)))
+    for p, name in _named_items(e, "platforms", seen):
+        center = p.vector("center", 3, unit="m")
+        size = p.vector("size", 2, unit="m")
+        p.finish()
+        if name and center is not None and size is not None:
+            platforms.append(Platform(name, np.array(center), np.array(size)))
+    for p, name in _named_items(e, "payloads", seen):
+        pos = p.vector("position", 3, unit="m")
+        size = p.vector("size", 3, [0.15, 0.15, 0.15], unit="m")
+        mass = p.number("mass", lo=0.0, lo_open=True, hi=50.0, unit="kg")
+        default_hook = [
+            0.0,
+            0.0,
+            -((robot.size if robot else 0.26) / 2 + (size[2] if size else 0.15) / 2 + 0.025),
+        ]
+        hook = p.vector("hook_offset_in_body", 3, default_hook, unit="m")
+        p.finish()
+        if name and None not in (pos, size, mass, hook):
+            payloads.append(Payload(name, np.array(pos), np.array(size), mass, np.array(hook)))
+    for p, name in _named_items(e, "pillars", seen):
+        pos = p.vector("position", 2, unit="m")
+        size = p.vector("size", 2, [0.35, 0.70], unit="m")
+        z_bottom = p.number("z_bottom", 0.0, unit="m")
+        z_top = p.number("z_top", unit="m")
+        tags = []
+        for tpath, tdata in p.items("tags", required=False):
+            tr = p.sub(tpath, tdata)
+            tag_id = tr.number("id", lo=0, hi=586, integer=True)
+            face = tr.string("face", choices=["+x", "-x", "+y", "-y"])
+            tsize = tr.number("size", 0.16, lo=0.01, hi=2.0, unit="m")
+            theight = tr.number("height", unit="m")
+            offset = tr.number("offset", 0.0, unit="m")
+            tr.finish()
+            if None not in (tag_id, face, tsize, theight, offset):
+                tags.append(AprilTagPlacement(tag_id, face, tsize, theight, offset))
+        p.finish()
+        if z_bottom is not None and z_top is not None and z_top <= z_bottom:
+            p.error(f"z_top ({z_top} m) must be above z_bottom ({z_bottom} m)", "z_top")
+        elif name and None not in (pos, size, z_bottom, z_top):
+            pillars.append(
+                Pillar(name, np.array(pos), np.array(size), z_bottom, z_top, tuple(tags))
+            )
+    ceiling = e.number("ceiling", None, unit="m")
+    e.finish()
+    return Environment(
+        ground,
+        tuple(frames),
+        tuple(trees),
+        tuple(pillars),
+        tuple(platforms),
+        tuple(payloads),
+        ceiling,
+    )
+
+
+def parse_wires(r: Reader, robot: Robot | None, env: Environment):
+    """The wire layout, and every declared wire name (also of wires with errors, so
+    steps naming them are not reported a second time)."""
+    anchors = env.anchor_points()
+    out: list[WireSpec] = []
+    names: set[str] = set()
+    winches: set[int] = set()
+    n_winch = robot.num_winches if robot is not None else 8
+    for path, data in r.items("wires"):
+        w = r.sub(path, data)
+        winch = w.number("winch", lo=0, hi=n_winch - 1, integer=True)
+        name = w.string("name", f"w{winch}" if winch is not None else "w?")
+        anchor = w.string("anchor", None)
+        position = w.vector("anchor_position", 3, None, unit="m")
+        w.finish()
+        if isinstance(w.data.get("name"), str):
+            names.add(w.data["name"])
+        if winch is None or name is None:
+            continue
+        if winch in winches:
+            w.error(f"winch {winch} is used by two wires", "winch")
+        if name in [x.name for x in out]:
+            w.error(f"wire name {name!r} is used twice", "name")
+        winches.add(winch)
+        names.add(name)
+        if (anchor is None) == (position is None):
+            w.error("give exactly one of 'anchor' (a named point) or 'anchor_position' [m]")
+            continue
+        pillars = {p.name for p in env.pillars}
+        if anchor is not None and anchor in pillars and anchor not in anchors:
+            # deployed round this pillar by a drone; the anchor point comes from the plan
+            out.append(WireSpec(name, winch, anchor, np.full(3, np.nan), pillar=anchor))
+            continue
+        if anchor is not None:
+            if anchor not in anchors:
+                choices = ", ".join(sorted(anchors)) or "none defined"
+                w.error(
+                    f"unknown anchor {anchor!r}; defined anchors: {choices}"
+                    + (
+                        f"; pillars (deployed by a drone): {', '.join(sorted(pillars))}"
+                        if pillars
+                        else ""
+                    ),
+                    "anchor",
+                )
+                continue
+            position = anchors[anchor]
+        out.append(WireSpec(name, winch, anchor, np.asarray(position, dtype=float)))
+    return tuple(out), sorted(names, key=lambda n: n)
+
+
+def parse_faults(r: Reader, wire_names) -> tuple:
+    from cubix_mission.faults import FaultSpec, check_fault
+
+    drones = r.data.get("drones")
+    drone_names = (
+        [d.get("name") for d in drones if isinstance(d, dict)] if isinstance(drones, list) else []
+    )
+    out = []
+    for path, data in r.items("faults", required=False):
+        f = r.sub(path, data)
+        if not isinstance(data, dict):
+            continue
+        kind = f.string("kind")
+        time = f.number("time", lo=0.0, unit="s")
+        params = {k: f.raw(k) for k in data if k not in ("kind", "time")}
+        if kind is None or time is None:
+            continue
+        try:
+            out.append(
+                FaultSpec(
+                    kind, time, check_fault(kind, time, params, list(wire_names), drone_names)
+                )
+            )
+        except ValueError as e:
+            f.error(str(e))
+    return tuple(out)
