@@ -327,11 +327,8 @@ def pose_wrench_kernel(params, wires, inputs, memory, out, wire_out):  # noqa: P
 
 
 @njit(cache=True)
-def pose_finish_kernel(params, wires, memory, out, wire_out, flags):
-    """Second half of a pose tick, from the tensions in ``wire_out[W_TENSION_REF]``,
-    the flags rows 0-1 and the status in ``out[O_STATUS]``: winch compensation,
-    eq. 3 currents with clamp flags, anti-windup (integrate only if the status is
-    optimal, no wire on f_max and no current clamped; bounded integral)."""
+def _winch_currents(params, wire_out, flags):
+    """Winch compensation of the reference tensions, then eq. 3 currents with clamp flags."""
     winch = params[P_WINCH : P_WINCH + NUM_WINCH_PARAMS]
     compensate_tensions(
         winch,
@@ -342,6 +339,15 @@ def pose_finish_kernel(params, wires, memory, out, wire_out, flags):
         wire_out[W_TENSION_FINAL],
     )
     currents_from_tensions(winch, wire_out[W_TENSION_FINAL], wire_out[W_CURRENT], flags[F_CLAMPED])
+
+
+@njit(cache=True)
+def pose_finish_kernel(params, wires, memory, out, wire_out, flags):
+    """Second half of a pose tick, from the tensions in ``wire_out[W_TENSION_REF]``,
+    the flags rows 0-1 and the status in ``out[O_STATUS]``: winch compensation,
+    eq. 3 currents with clamp flags, anti-windup (integrate only if the status is
+    optimal, no wire on f_max and no current clamped; bounded integral)."""
+    _winch_currents(params, wire_out, flags)
     integrating = int(out[O_STATUS]) == STATUS_OPTIMAL
     for i in range(wires.shape[1]):
         if flags[F_HIGH, i] or flags[F_CLAMPED, i]:
@@ -422,14 +428,5 @@ def direct_tension_kernel(params, wires, inputs, targets, wire_out, flags):
         wire_out[W_RATE_REF, i] = 0.0
         flags[F_LOW, i] = f <= wires[R_F_MIN, i]
         flags[F_HIGH, i] = f >= wires[R_F_MAX, i]
-    winch = params[P_WINCH : P_WINCH + NUM_WINCH_PARAMS]
-    compensate_tensions(
-        winch,
-        wire_out[W_TENSION_REF],
-        wire_out[W_SPEED],
-        wire_out[W_ACCELERATION_REF],
-        wire_out[W_RATE_REF],
-        wire_out[W_TENSION_FINAL],
-    )
-    currents_from_tensions(winch, wire_out[W_TENSION_FINAL], wire_out[W_CURRENT], flags[F_CLAMPED])
+    _winch_currents(params, wire_out, flags)
     return 0

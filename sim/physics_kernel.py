@@ -70,11 +70,10 @@ this file only; an edit of a callee in ``sim/body.py``, ``sim/wires.py``,
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
+from cubix_mission.linalg_kernels import cholesky_in_place, cholesky_solve_in_place
 from sim.body import compute_body_force, rotate_in_place
 from sim.contact import C_DEBOUNCE, C_HIGHEST, C_RADIUS, compute_contacts
 from sim.winches import (
@@ -105,31 +104,11 @@ MAX_PASSES = 6
 def _solve_spd(A, b):
     """``A^-1 b`` by Cholesky (``A`` SPD); LU if a pivot is not positive (not expected)."""
     k = b.shape[0]
-    L = np.zeros((k, k))
-    for j in range(k):
-        s = A[j, j]
-        for q in range(j):
-            s -= L[j, q] * L[j, q]
-        if not s > 0.0:
-            return np.linalg.solve(A, b)
-        d = math.sqrt(s)
-        L[j, j] = d
-        for i in range(j + 1, k):
-            s = A[i, j]
-            for q in range(j):
-                s -= L[i, q] * L[j, q]
-            L[i, j] = s / d
-    y = np.empty(k)
-    for i in range(k):
-        s = b[i]
-        for q in range(i):
-            s -= L[i, q] * y[q]
-        y[i] = s / L[i, i]
-    for i in range(k - 1, -1, -1):
-        s = y[i]
-        for q in range(i + 1, k):
-            s -= L[q, i] * y[q]
-        y[i] = s / L[i, i]
+    L = A.copy()
+    if not cholesky_in_place(L, k):
+        return np.linalg.solve(A, b)
+    y = b.copy()
+    cholesky_solve_in_place(L, k, y)
     return y
 
 
