@@ -1,0 +1,232 @@
+"""Safety monitors of a run (docs/safety.md, "Runtime failsafes").
+
+:class:`SafetyMonitors` watches the run context: :meth:`SafetyMonitors.fast` at
+every control tick (stale odometry under pose control, a reference wrench the
+wires cannot realise), :meth:`SafetyMonitors.slow` at the mission rate
+(tracking, currents, clamped currents, wire lengths). Each returns the
+:class:`~cubix_mission.mission.context.Fault` it recorded, or None; the executor
+brakes and fails the step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cubix_mission.interfaces import WinchCommand, WinchMode
+from cubix_mission.mission.context import ControlMode, Fault, RunContext
+from cubix_mission.spatial import log_so3
+from cubix_mission.tension import TensionStatus
+
+__all__ = ["SafetyLimits", "SafetyMonitors"]
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Runtime monitor thresholds.
+
+    Attributes:
+        residual_force: residual force that counts as "wrench not realised" [N].
+        residual_time: how long it may persist before the step fails [s].
+        length_tolerance: allowed mismatch of a taut wire's encoder length and its
+            geometric length from odometry [m] ...
+        length_tolerance_rel: ... plus this fraction of the length.
+        tracking_error, tracking_angle, tracking_time: pose error [m], [rad] that,
+            held for ``tracking_time`` [s] under pose control, is a fault.
+        current_shortfall, current_time: a winch whose measured current stays more
+            than max(shortfall [A], 30 %) below its command for ``current_time`` [s].
+        clamp_time: a commanded current held at the driver limit this long [s].
+    """
+
+    residual_force: float = 2.0
+    residual_time: float = 0.5
+    length_tolerance: float = 0.05
+    length_tolerance_rel: float = 0.02
+    tracking_error: float = 0.03
+    tracking_angle: float = 0.0873
+    tracking_time: float = 1.0
+    current_shortfall: float = 0.3
+    current_time: float = 0.25
+    clamp_time: float = 0.5
+
+
+class SafetyMonitors:
+    """The monitors of one run, with their persistence timers.
+
+    Args:
+        ctx: the run context they watch.
+        limits: thresholds.
+    """
+
+    def __init__(self, ctx: RunContext, limits: SafetyLimits) -> None:
+        self.ctx = ctx
+        self.limits = limits
+        self._residual_since: float | None = None
+        self._since: dict[str, float] = {}
+        self._short_flags = np.zeros(ctx.robot.num_winches, dtype=bool)
+
+    def fast(self, cmd: WinchCommand) -> Fault | None:
+        """The monitors of every control tick: stale odometry under pose control, and a
+        reference wrench the wires cannot realise for ``residual_time``."""
+        ctx = self.ctx
+        now = ctx.clock.now()
+        lim = self.limits
+        state = ctx.state
+        if not state.odometry_ok and ctx.mode is ControlMode.POSE:
+            return ctx.fault(
+                "odometry_lost",
+                "odometry",
+                f"odometry stale for {state.odometry_age:.3f} s during pose control",
+            )
+        out = cmd.info.get("control")
+        if ctx.mode is ControlMode.POSE and out is not None and out.tension is not None:
+            sol = out.tension
+            if sol.status is not TensionStatus.OPTIMAL and sol.residual_force > lim.residual_force:
+                if self._residual_since is None:
+                    self._residual_since = now
+                elif now - self._residual_since > lim.residual_time:
+                    self._residual_since = None
+                    high = [ctx.layout.names[i] for i in np.nonzero(sol.saturated_high)[0]]
+                    return ctx.fault(
+                        "wrench_unreachable",
+                        "tension",
+                        f"reference wrench not realisable for {lim.residual_time} s: residual "
+                        f"{sol.residual_force:.1f} N; wires on f_max: {', '.join(high) or 'none'}",
+                        residual=sol.residual.tolist(),
+                    )
+            else:
+                self._residual_since = None
+        return None
+
+    def slow(self, cmd: WinchCommand | None) -> Fault | None:
+        """The monitors of the mission rate (their thresholds are tenths of a second):
+        tracking, currents, clamped currents, wire lengths; ``cmd`` is the last command
+        sent, the one the state just read responded to."""
+        ctx = self.ctx
+        if cmd is None:
+            return None
+        now = ctx.clock.now()
+        fault = (
+            self._check_tracking(now)
+            or self._check_currents(cmd, now)
+            or self._check_clamp(cmd, now)
+        )
+        if fault is None and ctx.taut and ctx.mode in (ControlMode.POSE, ControlMode.TENSION):
+            fault = self._check_wire_lengths(ctx.state)
+        return fault
+
+    def _persisting(self, key: str, condition: bool, now: float, limit: float) -> bool:
+        """True once ``condition`` has held for ``limit`` seconds (then re-armed)."""
+        if not condition:
+            self._since.pop(key, None)
+            return False
+        since = self._since.setdefault(key, now)
+        if now - since >= limit:
+            self._since.pop(key, None)
+            return True
+        return False
+
+    def _check_tracking(self, now: float) -> Fault | None:
+        """Pose error beyond the limits for too long while the wrench *is* realised:
+        the model (mass, friction, efficiency) or the hardware does not do what the
+        controller expects."""
+        ctx, lim = self.ctx, self.limits
+        if ctx.mode is not ControlMode.POSE or ctx.reference is None:
+            self._since.pop("tracking", None)
+            return None
+        s = ctx.state
+        err = float(np.linalg.norm(ctx.reference.position - s.position_in_world))
+        ang = float(np.linalg.norm(log_so3(ctx.reference.rotation @ s.rotation.T)))
+        bad = err > lim.tracking_error or ang > lim.tracking_angle
+        if self._persisting("tracking", bad, now, lim.tracking_time):
+            return ctx.fault(
+                "tracking_lost",
+                "controller",
+                f"pose error {err * 1000:.0f} mm / {np.degrees(ang):.1f} deg for "
+                f"{lim.tracking_time} s (limits {lim.tracking_error * 1000:.0f} mm, "
+                f"{np.degrees(lim.tracking_angle):.0f} deg): model mismatch or a mechanical fault",
+                position_error=err,
+                angle_error=ang,
+            )
+        return None
+
+    def _check_clamp(self, cmd: WinchCommand, now: float) -> Fault | None:
+        """The controller asking for more current than the driver limit for too long:
+        the wires are asked for more tension than the winches can give."""
+        out = cmd.info.get("control")
+        clamped = out is not None and out.clamped is not None and bool(np.any(out.clamped))
+        if self._persisting("clamp", clamped, now, self.limits.clamp_time):
+            names = [self.ctx.layout.names[i] for i in np.flatnonzero(out.clamped)]
+            return self.ctx.fault(
+                "current_clamped",
+                "controller",
+                f"motor current clamped to the driver limit for {self.limits.clamp_time} s on "
+                f"wires {', '.join(names)}: tension demand beyond the winches",
+            )
+        return None
+
+    def _check_currents(self, last: WinchCommand | None, now: float) -> Fault | None:
+        """A motor that cannot follow its commanded current (driver saturation,
+        supply sag): measured current short of the command for too long."""
+        ctx, lim = self.ctx, self.limits
+        if last is None or ctx.mode is ControlMode.BRAKE:
+            return None
+        measured = np.abs(ctx.state.winch_currents)
+        commanded = np.abs(last.currents)
+        current_mode = last.modes == int(WinchMode.CURRENT)
+        short = current_mode & (
+            measured < commanded - np.maximum(lim.current_shortfall, 0.3 * commanded)
+        )
+        for w in np.flatnonzero(short | self._short_flags):
+            key = f"current{w}"
+            if self._persisting(key, bool(short[w]), now, lim.current_time):
+                return ctx.fault(
+                    "motor_saturation",
+                    f"winch {w}",
+                    f"winch {w} delivers {measured[w]:.2f} A of {commanded[w]:.2f} A commanded "
+                    f"for {lim.current_time} s: driver or motor saturated",
+                    winch=int(w),
+                    measured=float(measured[w]),
+                    commanded=float(commanded[w]),
+                )
+        self._short_flags = short
+        return None
+
+    def _check_wire_lengths(self, state) -> Fault | None:
+        """Compare each taut wire's encoder length with the exit-to-anchor distance
+        seen by odometry. An intact taut wire is shorter by only its stretch
+        (f / EA, < 1 % at f_max); much longer means slack, much shorter means the
+        drum reeled in wire the anchor no longer holds (broken wire, slipped anchor)."""
+        ctx = self.ctx
+        lim = self.limits
+        R = state.rotation
+        p = state.position_in_world
+        for name in ctx.taut:
+            wire = ctx.attached.get(name)
+            if wire is None:
+                continue
+            exit_w = R @ ctx.robot.exit_points_in_body[wire.winch] + p
+            geometric = float(np.linalg.norm(wire.anchor_position - exit_w))
+            # a deployed wire: the part wound round the pillar is not free wire
+            encoder = float(state.wire_lengths[wire.winch]) - ctx.length_offsets.get(name, 0.0)
+            tol = lim.length_tolerance + lim.length_tolerance_rel * geometric
+            if encoder > geometric + tol:
+                return ctx.fault(
+                    "wire_slack",
+                    name,
+                    f"wire {name} is slack: {encoder:.3f} m paid out for {geometric:.3f} m "
+                    "to its anchor",
+                    encoder_length=encoder,
+                    geometric_length=geometric,
+                )
+            if encoder < geometric - tol:
+                return ctx.fault(
+                    "anchor_lost",
+                    name,
+                    f"wire {name} reeled in to {encoder:.3f} m but its anchor is {geometric:.3f} m "
+                    "away: the wire broke or its anchor slipped",
+                    encoder_length=encoder,
+                    geometric_length=geometric,
+                )
+        return None
