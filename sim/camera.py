@@ -27,6 +27,12 @@ Tag frame (as in :mod:`drone.apriltag`): origin at the tag centre, z out of
 the face, x to the tag's right and y up as seen when looking at the tag. The
 36h11 texture is ``cv2.aruco.generateImageMarker(..., borderBits=1)`` (8 x 8
 cells; its black border edge is the tag size) with a white quiet zone around it.
+
+This module holds :class:`TagRenderer` (drawing); the parts it builds on have
+their own modules and are re-exported here: :mod:`sim.pillar_tags` (the tags
+and faces of pillars), :mod:`sim.visibility` (culling and painter's order),
+:mod:`sim.noise_bank` (:class:`NoiseBank`) and :mod:`sim.camera_views`
+(:func:`sample_camera_views`, random test views).
 """
 
 from __future__ import annotations
@@ -34,14 +40,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import NamedTuple
 
 import cv2
 import numpy as np
 
-from cubix_mission.environment import Pillar
 from cubix_mission.errors import ConfigError
 from drone.camera_model import CameraIntrinsics
+from sim.camera_views import sample_camera_views
+from sim.noise_bank import NoiseBank
+from sim.pillar_tags import (
+    TAG_CELLS,
+    PlacedTag,
+    Surface,
+    pillar_surfaces,
+    tag_transforms_for_pillar,
+)
+from sim.visibility import Planar, painter_order, project, visible_planars
 
 __all__ = [
     "NoiseBank",
@@ -53,173 +67,9 @@ __all__ = [
     "tag_transforms_for_pillar",
 ]
 
-_TAG_CELLS = 8  # 6 x 6 data bits + a 1-cell black border
 _SUPERSAMPLING = 2  # samples per pixel along each axis when drawing a tag (measured: docs)
 _FINE_CELL_PX = 3.0  # tags with narrower cells [px] are sampled twice as finely
 _SUPERSAMPLED_AREA_PX = 300_000  # larger tag footprints are point-sampled (ss = 1)
-
-
-class PlacedTag(NamedTuple):
-    """A 36h11 tag in the world: id, black-border edge length [m], pose."""
-
-    tag_id: int
-    size: float
-    transform_tag_to_world: np.ndarray
-
-
-class Surface(NamedTuple):
-    """A flat uniformly lit rectangle (a pillar face) centred on its frame origin.
-
-    ``width`` along its x, ``height`` along its y [m]; z is the outward normal.
-    """
-
-    width: float
-    height: float
-    transform_surface_to_world: np.ndarray
-
-
-_FACE_NORMALS = {
-    "+x": np.array([1.0, 0.0, 0.0]),
-    "-x": np.array([-1.0, 0.0, 0.0]),
-    "+y": np.array([0.0, 1.0, 0.0]),
-    "-y": np.array([0.0, -1.0, 0.0]),
-}
-
-
-def _face_frame(pillar: Pillar, face: str) -> tuple[np.ndarray, float]:
-    """Rotation of a face frame (x right, y up, z outward) and the face's width [m]."""
-    if face not in _FACE_NORMALS:
-        raise ConfigError(
-            f"pillar {pillar.name!r}: unknown face {face!r}; choose one of {list(_FACE_NORMALS)}"
-        )
-    z = _FACE_NORMALS[face]
-    y = np.array([0.0, 0.0, 1.0])
-    x = np.cross(y, z)
-    width = float(pillar.size[1] if face in ("+x", "-x") else pillar.size[0])
-    return np.column_stack([x, y, z]), width
-
-
-def _face_centre(pillar: Pillar, face: str, z: float) -> np.ndarray:
-    half_depth = 0.5 * float(pillar.size[0] if face in ("+x", "-x") else pillar.size[1])
-    centre = np.array([pillar.position[0], pillar.position[1], z], dtype=float)
-    return centre + half_depth * _FACE_NORMALS[face]
-
-
-def tag_transforms_for_pillar(pillar: Pillar) -> list[PlacedTag]:
-    """Poses of the pillar's AprilTags on its faces.
-
-    A tag on face ``+x`` lies in the plane ``x = position_x + size_x / 2``
-    facing +x (outward), centre at z = ``height``, shifted by ``offset`` along
-    the tag's own x axis (to the right as seen from outside). Its axes are
-    z = outward normal, y = world up, x = y cross z.
-
-    Raises:
-        ConfigError: unknown face, or a tag that does not fit on its face.
-    """
-    placed = []
-    for tag in pillar.tags:
-        rotation, width = _face_frame(pillar, tag.face)
-        half = 0.5 * tag.size
-        if tag.size <= 0.0 or abs(tag.offset) + half > 0.5 * width + 1e-9:
-            raise ConfigError(
-                f"pillar {pillar.name!r} tag {tag.tag_id}: size {tag.size} m at offset "
-                f"{tag.offset} m does not fit on face {tag.face} ({width} m wide)"
-            )
-        if not (pillar.z_bottom <= tag.height - half and tag.height + half <= pillar.z_top):
-            raise ConfigError(
-                f"pillar {pillar.name!r} tag {tag.tag_id}: height {tag.height} m +- {half} m "
-                f"is outside the pillar [{pillar.z_bottom}, {pillar.z_top}] m"
-            )
-        T = np.eye(4)
-        T[:3, :3] = rotation
-        T[:3, 3] = _face_centre(pillar, tag.face, tag.height) + tag.offset * rotation[:, 0]
-        placed.append(PlacedTag(int(tag.tag_id), float(tag.size), T))
-    return placed
-
-
-def pillar_surfaces(pillar: Pillar) -> list[Surface]:
-    """The four side faces of a pillar, each facing outward."""
-    z_mid = 0.5 * (pillar.z_bottom + pillar.z_top)
-    out = []
-    for face in _FACE_NORMALS:
-        rotation, width = _face_frame(pillar, face)
-        T = np.eye(4)
-        T[:3, :3] = rotation
-        T[:3, 3] = _face_centre(pillar, face, z_mid)
-        out.append(Surface(width, pillar.z_top - pillar.z_bottom, T))
-    return out
-
-
-def _clip_near(points: np.ndarray, near: float) -> np.ndarray:
-    """Clip a convex polygon (N, 3) in the camera frame to z >= near (Sutherland-Hodgman)."""
-    out = []
-    for i in range(len(points)):
-        a, b = points[i], points[(i + 1) % len(points)]
-        a_in, b_in = a[2] >= near, b[2] >= near
-        if a_in:
-            out.append(a)
-        if a_in != b_in:
-            s = (near - a[2]) / (b[2] - a[2])
-            out.append(a + s * (b - a))
-    return np.array(out).reshape(-1, 3)
-
-
-class NoiseBank:
-    """Sensor noise for one camera, drawn once and reused frame after frame.
-
-    At construction the bank draws ``count`` Gaussian images of
-    ``(height + pad) x (width + pad)`` samples, each ``sigma`` grey levels,
-    from ``rng``; :meth:`next` then draws one bank index and a ``(dy, dx)``
-    offset in ``[0, pad]`` from the same ``rng`` and returns that crop (a
-    view, no copy). One generator therefore gives one sequence of noise
-    images: same seed, same frames. Each pixel's noise is N(0, sigma^2); two
-    frames share a noise pattern (shifted) only when they pick the same bank
-    image, about ``1 / count`` of frame pairs, and the same pattern at the
-    same place once in ``count (pad + 1)^2``.
-
-    Args:
-        rng: the camera's noise stream (drawn from here on).
-        shape: ``(height, width)`` of the images [px].
-        sigma: noise standard deviation [grey levels].
-        count: images in the bank.
-        pad: extra rows and columns of each image (the range of the offset) [px].
-    """
-
-    def __init__(
-        self,
-        rng: np.random.Generator,
-        shape: tuple[int, int],
-        sigma: float,
-        count: int = 4,
-        pad: int = 16,
-    ) -> None:
-        if count < 1 or pad < 0:
-            raise ConfigError(f"NoiseBank needs count >= 1 and pad >= 0, got {count}, {pad}")
-        self.rng = rng
-        self.shape = (int(shape[0]), int(shape[1]))
-        self.sigma = float(sigma)
-        self.pad = int(pad)
-        h, w = self.shape
-        self.images = rng.standard_normal((count, h + pad, w + pad), dtype=np.float32)
-        self.images *= np.float32(sigma)
-
-    def next(self) -> np.ndarray:
-        """The next (height, width) float32 noise image [grey levels] (a view into the bank)."""
-        k, dy, dx = self.rng.integers(0, (len(self.images), self.pad + 1, self.pad + 1))
-        h, w = self.shape
-        return self.images[k, dy : dy + h, dx : dx + w]
-
-
-class _Planar(NamedTuple):
-    """A visible plane polygon of one frame: a surface or a tag, in painter's terms."""
-
-    tag: PlacedTag | None  # None: a surface
-    level: float  # grey of a surface
-    R: np.ndarray  # plane -> camera rotation
-    t: np.ndarray  # plane origin in camera [m]
-    polygon: np.ndarray  # (N, 2) float32 [px], convex, clipped to the image
-    corners: np.ndarray  # (4, 2) [px] of the whole (tag: textured square incl. quiet zone)
-    side: float  # tag: textured square edge [m]
 
 
 @dataclass(frozen=True, eq=False)
@@ -326,23 +176,13 @@ class TagRenderer:
         key = (tag_id, cell_px)
         if key not in self._textures:
             marker = cv2.aruco.generateImageMarker(
-                self._dictionary, tag_id, _TAG_CELLS * cell_px, borderBits=1
+                self._dictionary, tag_id, TAG_CELLS * cell_px, borderBits=1
             )
             q = self.quiet_zone_cells * cell_px
             marker = cv2.copyMakeBorder(marker, q, q, q, q, cv2.BORDER_CONSTANT, value=255)
             scale = (self.white_level - self.black_level) / 255.0
             self._textures[key] = (self.black_level + scale * marker).astype(np.float32)
         return self._textures[key]
-
-    def _project(self, points_in_camera: np.ndarray) -> np.ndarray:
-        K = self.intrinsics
-        z = points_in_camera[:, 2]
-        return np.column_stack(
-            [
-                K.fx * points_in_camera[:, 0] / z + K.cx,
-                K.fy * points_in_camera[:, 1] / z + K.cy,
-            ]
-        )
 
     def tag_corners_in_image(self, tag: PlacedTag, transform_camera_to_world) -> np.ndarray:
         """Ideal (undistorted) pixel positions of a tag's black-border corners, (4, 2) [px].
@@ -352,7 +192,7 @@ class TagRenderer:
         T = np.linalg.inv(np.asarray(transform_camera_to_world, float)) @ tag.transform_tag_to_world
         h = 0.5 * tag.size
         local = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
-        return self._project(local @ T[:3, :3].T + T[:3, 3])
+        return project(self.intrinsics, local @ T[:3, :3].T + T[:3, 3])
 
     def render(
         self,
@@ -379,7 +219,17 @@ class TagRenderer:
         self._counters["frames"] += 1
         transform_world_to_camera = np.linalg.inv(T_cw)
         image = self._background.copy()
-        for item in self._painter_order(self._visible(transform_world_to_camera)):
+        visible = visible_planars(
+            transform_world_to_camera,
+            self.surfaces,
+            self.tags,
+            self.intrinsics,
+            self._image_rect,
+            near=self.near,
+            surface_level=self.surface_level,
+            quiet_zone_cells=self.quiet_zone_cells,
+        )
+        for item in painter_order(visible, self.intrinsics):
             if item.tag is None:
                 shifted = np.rint(item.polygon * 16.0).astype(np.int32)
                 cv2.fillPoly(image, [shifted], item.level, lineType=cv2.LINE_8, shift=4)
@@ -402,112 +252,8 @@ class TagRenderer:
             sample = np.float32(self.noise_sigma) * noise.standard_normal(image.shape, np.float32)
         return cv2.add(image, sample, dtype=cv2.CV_8U)  # rounds and saturates
 
-    # ------------------------------------------------------------------ visibility
-    def _clip_to_image(self, pixels: np.ndarray) -> np.ndarray | None:
-        """The part of a convex polygon [px] inside the image, or None when none is."""
-        polygon = np.ascontiguousarray(pixels, dtype=np.float32)
-        lo, hi = polygon.min(axis=0), polygon.max(axis=0)
-        rect = self._image_rect
-        if lo[0] > rect[2, 0] or lo[1] > rect[2, 1] or hi[0] < rect[0, 0] or hi[1] < rect[0, 1]:
-            return None
-        if (
-            lo[0] >= rect[0, 0]
-            and lo[1] >= rect[0, 1]
-            and hi[0] <= rect[2, 0]
-            and hi[1] <= rect[2, 1]
-        ):
-            return polygon
-        area, clipped = cv2.intersectConvexConvex(polygon, rect)
-        if area <= 1e-6 or clipped is None:
-            return None
-        return clipped.reshape(-1, 2)
-
-    def _visible(self, transform_world_to_camera: np.ndarray) -> list[_Planar]:
-        """Surfaces and tags facing the camera, in front of it and in the image (culling)."""
-        items = []
-        for surface in self.surfaces:
-            T = transform_world_to_camera @ surface.transform_surface_to_world
-            R, t = T[:3, :3], T[:3, 3]
-            if float(R[:, 2] @ t) >= 0.0:  # back face (camera behind the plane)
-                continue
-            hw, hh = 0.5 * surface.width, 0.5 * surface.height
-            local = np.array([[-hw, hh, 0.0], [hw, hh, 0.0], [hw, -hh, 0.0], [-hw, -hh, 0.0]])
-            polygon = _clip_near(local @ R.T + t, self.near)
-            if len(polygon) < 3:
-                continue
-            pixels = self._project(polygon)
-            clipped = self._clip_to_image(pixels)
-            if clipped is not None:
-                items.append(_Planar(None, self.surface_level, R, t, clipped, pixels, 0.0))
-        cells = _TAG_CELLS + 2 * self.quiet_zone_cells
-        for tag in self.tags:
-            T = transform_world_to_camera @ tag.transform_tag_to_world
-            R, t = T[:3, :3], T[:3, 3]
-            if float(R[:, 2] @ t) >= 0.0:  # back face
-                continue
-            side = tag.size * cells / _TAG_CELLS  # textured square incl. quiet zone [m]
-            h = 0.5 * side
-            local = np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
-            corners = local @ R.T + t
-            if np.any(corners[:, 2] < self.near):  # partly behind the camera: skip
-                continue
-            pixels = self._project(corners)
-            clipped = self._clip_to_image(pixels)
-            if clipped is not None:
-                items.append(_Planar(tag, 0.0, R, t, clipped, pixels, side))
-        return items
-
-    def _depth_at(self, item: _Planar, pixel: np.ndarray) -> float:
-        """Depth (optical z) of the item's plane on the ray through ``pixel`` [m]."""
-        K = self.intrinsics
-        ray = np.array([(pixel[0] - K.cx) / K.fx, (pixel[1] - K.cy) / K.fy, 1.0])
-        n = item.R[:, 2]
-        return float(n @ item.t) / float(n @ ray)
-
-    def _painter_order(self, items: list[_Planar]) -> list[_Planar]:
-        """Back to front, from the depth order of each pair whose outlines overlap.
-
-        Two convex plane polygons that do not cross in space keep one depth
-        order over the whole of their overlap, so one depth comparison on a
-        ray through the overlap decides which is drawn over the other. A tag
-        wins the tie against the face it is printed on (1 mm). The order is a
-        topological sort of these pairs; a cycle (three or more polygons
-        overlapping each other in turn, impossible for disjoint convex
-        pillars) is broken by the polygons' mean depth.
-        """
-        n = len(items)
-        if n <= 1:
-            return items
-        behind: list[set[int]] = [set() for _ in range(n)]  # behind[i]: drawn before i
-        boxes = [(p.polygon.min(axis=0), p.polygon.max(axis=0)) for p in items]
-        for i in range(n):
-            for j in range(i + 1, n):
-                (lo_i, hi_i), (lo_j, hi_j) = boxes[i], boxes[j]
-                if np.any(lo_i >= hi_j) or np.any(lo_j >= hi_i):
-                    continue
-                area, overlap = cv2.intersectConvexConvex(items[i].polygon, items[j].polygon)
-                if area <= 1e-3 or overlap is None:
-                    continue
-                centre = overlap.reshape(-1, 2).mean(axis=0)
-                zi, zj = self._depth_at(items[i], centre), self._depth_at(items[j], centre)
-                bias_i = 1e-3 if items[i].tag is not None else 0.0
-                bias_j = 1e-3 if items[j].tag is not None else 0.0
-                if zi - bias_i < zj - bias_j:
-                    behind[i].add(j)
-                else:
-                    behind[j].add(i)
-        order, done = [], [False] * n
-        while len(order) < n:
-            ready = [i for i in range(n) if not done[i] and all(done[j] for j in behind[i])]
-            if not ready:  # a cycle: take the farthest remaining polygon
-                ready = [max((i for i in range(n) if not done[i]), key=lambda i: items[i].t[2])]
-            for i in ready:
-                done[i] = True
-                order.append(items[i])
-        return order
-
     # ------------------------------------------------------------------ drawing
-    def _draw_tag(self, image: np.ndarray, item: _Planar) -> None:
+    def _draw_tag(self, image: np.ndarray, item: Planar) -> None:
         """Warp the tag's texture into its bounding box only, area-sampled."""
         K = self.intrinsics
         lo, hi = item.polygon.min(axis=0), item.polygon.max(axis=0)
@@ -522,7 +268,7 @@ class TagRenderer:
         # Supersample where it matters: twice as finely where a cell is narrower
         # than _FINE_CELL_PX (far or oblique tags, few pixels to warp), not at
         # all above _SUPERSAMPLED_AREA_PX.
-        cells = _TAG_CELLS + 2 * self.quiet_zone_cells
+        cells = TAG_CELLS + 2 * self.quiet_zone_cells
         pixels = item.corners
         edges_px = np.linalg.norm(pixels - np.roll(pixels, 1, axis=0), axis=1)
         ss = self.supersampling
@@ -591,66 +337,3 @@ class TagRenderer:
             criteria=(cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 1e-6),
         ).reshape(K.height, K.width, 2)
         return ideal[..., 0].astype(np.float32), ideal[..., 1].astype(np.float32)
-
-
-def sample_camera_views(
-    rng: np.random.Generator,
-    transform_target_to_world: np.ndarray,
-    count: int,
-    distance_range: tuple[float, float] = (0.5, 3.0),
-    max_view_angle: float = math.radians(60.0),
-    max_off_axis: float = math.radians(8.0),
-    max_roll: float = math.radians(20.0),
-) -> list[np.ndarray]:
-    """Random optical-camera poses that look at a planar target (a tag) from its front.
-
-    The camera centre lies at a distance uniform in ``distance_range`` from
-    the target origin, in a direction uniform over the cone of half-angle
-    ``max_view_angle`` about the target's z (normal). The optical axis points
-    at the target origin, tilted by up to ``max_off_axis`` so the target is
-    not always centred; the image "up" follows the target's y, rolled by up
-    to ``max_roll`` about the optical axis.
-
-    Args:
-        rng: random source (all randomness comes from it).
-        transform_target_to_world: 4x4 target pose.
-        count: number of poses.
-        distance_range: (min, max) distance [m].
-        max_view_angle, max_off_axis, max_roll: [rad].
-
-    Returns:
-        ``count`` 4x4 ``transform_camera_to_world`` (optical frame).
-    """
-    T_t = np.asarray(transform_target_to_world, dtype=float)
-    R_t, origin = T_t[:3, :3], T_t[:3, 3]
-    views = []
-    for _ in range(count):
-        cos_theta = rng.uniform(math.cos(max_view_angle), 1.0)
-        sin_theta = math.sqrt(max(0.0, 1.0 - cos_theta * cos_theta))
-        phi = rng.uniform(0.0, 2.0 * math.pi)
-        direction = R_t @ np.array(
-            [sin_theta * math.cos(phi), sin_theta * math.sin(phi), cos_theta]
-        )
-        position = origin + rng.uniform(*distance_range) * direction
-        z = -direction
-        y = -R_t[:, 1] - (-R_t[:, 1] @ z) * z
-        if np.linalg.norm(y) < 1e-6:  # looking along the target's y: any "up" will do
-            y = np.cross(z, R_t[:, 0])
-        y /= np.linalg.norm(y)
-        x = np.cross(y, z)
-        R_c = np.column_stack([x, y, z])
-        roll = rng.uniform(-max_roll, max_roll)
-        tilt_axis_angle = rng.uniform(0.0, 2.0 * math.pi)
-        tilt = rng.uniform(0.0, max_off_axis)
-        R_c = R_c @ _axis_rotation(np.array([0.0, 0.0, 1.0]), roll)
-        axis = np.array([math.cos(tilt_axis_angle), math.sin(tilt_axis_angle), 0.0])
-        R_c = R_c @ _axis_rotation(axis, tilt)
-        T = np.eye(4)
-        T[:3, :3] = R_c
-        T[:3, 3] = position
-        views.append(T)
-    return views
-
-
-def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
-    return cv2.Rodrigues(np.asarray(axis, float) * angle)[0]

@@ -40,13 +40,19 @@ owns the state arrays it mutates (``rotation``, ``position``, the velocities,
 ``L0``, the wires' and winches' arrays) and turns its event flags into
 :attr:`SimWorld.events`. Those arrays are updated in place: a reference to
 ``world.rotation`` follows the body (copy it to keep a pose).
+
+This module holds the world's state, clock, physics step, events and wire
+ties; the rest of its API comes from mixins, one concept each:
+:mod:`sim.world_payloads` (hooking and releasing payloads),
+:mod:`sim.world_truth` (true state, encoder readings, ``truth()``) and
+:mod:`sim.world_drones` (drones and the wires they carry). The fault-injection
+factors are :class:`sim.model_scale.ModelScale`.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -54,10 +60,11 @@ from numpy.typing import ArrayLike, NDArray
 
 from cubix_mission.environment import Environment, Payload
 from cubix_mission.robot import Robot, WinchParams
-from cubix_mission.spatial import matrix_from_rpy, quat_xyzw_from_matrix, transform_from
-from sim.body import GRAVITY, MassProperties, compute_mass_matrix
-from sim.contact import ContactModel, FreeBox, Surfaces, box_corners
+from cubix_mission.spatial import matrix_from_rpy
+from sim.body import GRAVITY, MassProperties
+from sim.contact import ContactModel, FreeBox, Surfaces
 from sim.integrator import Integrator
+from sim.model_scale import ModelScale
 from sim.physics_kernel import EVENT_CONTACT_ONSET, EVENT_STOP, EVENT_WIRE_BROKE, SURFACE_ONSET
 from sim.sensors import (
     STREAM_CURRENT,
@@ -70,6 +77,9 @@ from sim.sensors import (
 )
 from sim.winches import WinchBank
 from sim.wires import SimError, WireSet
+from sim.world_drones import WorldDronesMixin
+from sim.world_payloads import WorldPayloadsMixin
+from sim.world_truth import WorldTruthMixin
 
 __all__ = ["ModelScale", "SimWorld"]
 
@@ -79,33 +89,7 @@ Array = NDArray[np.float64]
 CONTACT_DEBOUNCE = 0.05
 
 
-@dataclass
-class ModelScale:
-    """Fault-injection factors the world applies every step (1 = nominal).
-
-    Attributes:
-        mass: body mass and inertia factor.
-        winch_friction: (m,) factor on each drum's Coulomb and viscous friction.
-        winch_efficiency: (m,) factor on each drum's ``mu_p mu_G``.
-        contact_friction: factor on the contact friction coefficient.
-        wire_stiffness: factor on ``EA``.
-    """
-
-    num_winches: int
-    mass: float = 1.0
-    winch_friction: np.ndarray = field(default=None)  # type: ignore[assignment]
-    winch_efficiency: np.ndarray = field(default=None)  # type: ignore[assignment]
-    contact_friction: float = 1.0
-    wire_stiffness: float = 1.0
-
-    def __post_init__(self) -> None:
-        if self.winch_friction is None:
-            self.winch_friction = np.ones(self.num_winches)
-        if self.winch_efficiency is None:
-            self.winch_efficiency = np.ones(self.num_winches)
-
-
-class SimWorld:
+class SimWorld(WorldPayloadsMixin, WorldTruthMixin, WorldDronesMixin):
     """A CubiX body in an environment, with physics, sensors and a clock.
 
     Args:
@@ -445,275 +429,3 @@ class SimWorld:
     def set_winch_command(self, currents: Array, modes: Array, payout_tension: float) -> None:
         """Winch command (validated by :class:`sim.robot.SimRobot`); acts from the next step."""
         self.winches.set_command(currents, modes, payout_tension)
-
-    # ------------------------------------------------------------ payloads
-    @property
-    def hooked_payload(self) -> str | None:
-        """Name of the hooked payload, if any."""
-        return None if self._hooked is None else self._hooked.name
-
-    def attach_payload(self, name: str, max_distance: float = 0.05) -> None:
-        """Hook payload ``name``: its mass and inertia join the body.
-
-        The box is rigidly attached at ``hook_offset_in_body`` (axes along the
-        body's), its corners become contact points, and the joint motion keeps
-        the total momentum (the box was at rest).
-
-        Raises:
-            SimError: unknown name, something already hooked, or the box farther
-                than ``max_distance`` [m] from the hook point.
-        """
-        if self._hooked is not None:
-            raise SimError(f"cannot hook {name!r}: {self._hooked.name!r} is already hooked")
-        if name not in self.payloads:
-            raise SimError(
-                f"unknown payload {name!r}; free payloads: {sorted(self.payloads) or 'none'}"
-            )
-        payload = self.environment.payload(name)
-        hook = self.rotation @ payload.hook_offset_in_body + self.position
-        distance = float(np.linalg.norm(self.payloads[name].position - hook))
-        if distance > max_distance:
-            raise SimError(
-                f"cannot hook {name!r}: the box centre is {distance:.3f} m from the hook point "
-                f"(at most {max_distance} m); move the body over it first"
-            )
-        M_old = compute_mass_matrix(self._props, self.rotation)
-        del self.payloads[name]
-        self._hooked = payload
-        self._update_mass_properties()
-        self._set_contact_points(
-            np.vstack([self._robot_corners, box_corners(payload.size, payload.hook_offset_in_body)])
-        )
-        M_new = compute_mass_matrix(self._props, self.rotation)
-        for x in (self._x, self._x_now):
-            x[:6] = np.linalg.solve(M_new, M_old @ x[:6])
-        self._event(self._now, "payload_hooked", payload=name)
-
-    def release_payload(self) -> str:
-        """Let the hooked payload go; returns its name. It drops onto the surface below.
-
-        Raises:
-            SimError: nothing is hooked.
-        """
-        if self._hooked is None:
-            raise SimError("release_payload: no payload is hooked")
-        payload = self._hooked
-        pose = self.transform_body_to_world @ transform_from(np.eye(3), payload.hook_offset_in_body)
-        self.payloads[payload.name] = FreeBox.released(payload.name, payload.size, pose)
-        self._hooked = None
-        self._update_mass_properties()
-        self._set_contact_points(self._robot_corners)
-        self._event(self._now, "payload_released", payload=payload.name)
-        return payload.name
-
-    def payload_pose(self, name: str) -> Array:
-        """``transform_payload_to_world`` (4x4) of a hooked or free payload.
-
-        Raises:
-            SimError: unknown payload.
-        """
-        if self._hooked is not None and self._hooked.name == name:
-            return self.transform_body_to_world @ transform_from(
-                np.eye(3), self._hooked.hook_offset_in_body
-            )
-        if name not in self.payloads:
-            names = sorted([*self.payloads, *([self._hooked.name] if self._hooked else [])])
-            raise SimError(f"unknown payload {name!r}; payloads: {names or 'none'}")
-        box = self.payloads[name]
-        return transform_from(box.rotation, box.position)
-
-    # ----------------------------------------------------------- state out
-    @property
-    def transform_body_to_world(self) -> Array:
-        """True body pose (4x4)."""
-        return transform_from(self.rotation, self.position)
-
-    @property
-    def twist_in_world(self) -> Array:
-        """True body twist ``[v; omega]`` at the current step [m/s, rad/s]."""
-        return self._x_now[:6].copy()
-
-    @property
-    def paid_out_rates(self) -> Array:
-        """True drum rates ``dL0/dt`` at the current step [m/s]."""
-        return self._x_now[6:].copy()
-
-    @property
-    def mass_properties(self) -> MassProperties:
-        """Mass properties of the body (with a hooked payload) as simulated."""
-        return self._props
-
-    def encoder_readings(self) -> tuple[Array, Array]:
-        """Encoder paid-out lengths [m] and rates [m/s]."""
-        if self._fleet is not None and self._fleet.wraps:
-            return self.encoders.measure(
-                self.L0 + self.encoder_offsets, self._L0_previous + self.encoder_offsets, self.dt
-            )
-        return self.encoders.measure(self.L0, self._L0_previous, self.dt)
-
-    def truth(self) -> dict[str, Any]:
-        """Ground truth of this step as JSON-ready plain data (the ``/sim/truth`` topic)."""
-        wires = self.wires
-        x = self._x_now
-        payloads = {
-            name: {
-                "position_in_world": box.position.tolist(),
-                "quat_xyzw": quat_xyzw_from_matrix(box.rotation).tolist(),
-                "hooked": False,
-            }
-            for name, box in self.payloads.items()
-        }
-        if self._hooked is not None:
-            T = self.payload_pose(self._hooked.name)
-            payloads[self._hooked.name] = {
-                "position_in_world": T[:3, 3].tolist(),
-                "quat_xyzw": quat_xyzw_from_matrix(T[:3, :3]).tolist(),
-                "hooked": True,
-            }
-        exits = wires.exit_points_in_world(self.rotation, self.position)
-        return {
-            "t": self._now,
-            "position_in_world": self.position.tolist(),
-            "quat_xyzw": quat_xyzw_from_matrix(self.rotation).tolist(),
-            "linear_velocity_in_world": x[:3].tolist(),
-            "angular_velocity_in_world": x[3:6].tolist(),
-            "tensions": wires.tensions.tolist(),
-            "unstretched_lengths": self.L0.tolist(),
-            "paid_out_rates": x[6:].tolist(),
-            "winch_currents": self.winches.currents.tolist(),
-            "winch_modes": [int(v) for v in self.winches.modes],
-            "attached": [bool(v) for v in wires.attached],
-            "broken": [bool(v) for v in wires.broken],
-            "anchors_in_world": [
-                wires.anchors_in_world[i].tolist() if wires.attached[i] else None
-                for i in range(self.num_winches)
-            ],
-            "exit_points_in_world": exits.tolist(),
-            "contact_forces": self._integrator.contact_normal_forces.tolist(),
-            "payloads": payloads,
-            **self._drone_truth_fields(),
-        }
-
-    def _drone_truth_fields(self) -> dict[str, Any]:
-        if self._fleet is None or not self._fleet.drones:
-            return {}
-        truth = self._fleet.truth()
-        return {"drones": truth["drones"], "wraps": truth["wraps"]}
-
-    # ------------------------------------------------------------ drones
-    @property
-    def fleet(self):
-        """The world's :class:`sim.fleet.DroneFleet` (drones, links, wire wraps)."""
-        if self._fleet is None:
-            from sim.fleet import DroneFleet
-
-            self._fleet = DroneFleet(self)
-        return self._fleet
-
-    @property
-    def drones(self) -> dict:
-        """Drone name -> :class:`sim.drones.SimDrone`."""
-        return self.fleet.drones
-
-    def add_drone(
-        self,
-        name: str,
-        position_in_world: ArrayLike,
-        yaw_in_world: float = 0.0,
-        config: Any = None,
-        **config_fields: Any,
-    ):
-        """Put a drone on the ground at ``position_in_world`` (z: where it rests) [m, rad].
-
-        The world steps it every ``config.step`` (5 ms) after the body's physics;
-        its gusts, odometry drift and image noise come from child streams of the
-        run seed (:mod:`sim.fleet`). ``config`` is a :class:`sim.drones.SimDroneConfig`;
-        or give some of its fields as keywords. Returns the :class:`sim.drones.SimDrone`.
-        """
-        if config_fields:
-            from dataclasses import replace
-
-            from sim.drones import SimDroneConfig
-
-            config = replace(config or SimDroneConfig(), **config_fields)
-        return self.fleet.add(name, position_in_world, yaw_in_world, config)
-
-    def create_drone_link(self, name: str, **options: Any):
-        """The in-process :class:`drone.link.DroneLink` of drone ``name``
-        (:meth:`sim.fleet.DroneFleet.create_link` options)."""
-        return self.fleet.create_link(name, **options)
-
-    def serve_drone_link(self, config: Any, drone: Any) -> Any:
-        """A MAVLink / Tello link to ``drone`` served on loopback by a simulated endpoint
-        (:func:`sim.served_links.serve_link`); the world keeps stepping the drone."""
-        from sim.served_links import serve_link
-
-        return serve_link(config, drone, step_physics=False)
-
-    def inject_drone_fault(self, fault: Any, t: float) -> None:
-        """Start a drone fault (``drone_link_loss``, ``tag_occlusion``), see :mod:`sim.fleet`."""
-        self.fleet.inject_fault(fault, t)
-
-    def clear_drone_fault(self, fault: Any) -> None:
-        """End a drone fault."""
-        self.fleet.clear_fault(fault)
-
-    def drone_truth(self) -> dict[str, Any]:
-        """Drone and wire-wrap ground truth (the ``/sim/drones`` topic)."""
-        return self.fleet.truth()
-
-    # -------------------------------------------------- wires carried by drones
-    def carry_wire(self, winch: int, drone: str, config: Any = None):
-        """Clip the end of wire ``winch`` to drone ``drone`` (done before takeoff).
-
-        The wire must be untied; its paid-out length becomes the distance from the
-        exit point to the drone. From then on :class:`sim.wrap.WireWrap` models it
-        (payout, wrapping round pillars, catching or slipping at tension-up,
-        release). Returns the wrap.
-
-        Raises:
-            SimError: bad or tied winch, a winch already carried, an unknown drone.
-        """
-        from sim.wrap import WireWrap
-
-        i = self.wires.check_winch(winch)
-        if self.wires.attached[i]:
-            raise SimError(f"wire {i} is tied to an anchor; untie it before a drone carries it")
-        fleet = self.fleet
-        if i in fleet.wraps:
-            raise SimError(f"wire {i} is already carried by drone {fleet.wraps[i].drone.name}")
-        wrap = WireWrap(self, i, fleet.drone(drone), config)
-        exit_point = self.rotation @ self.robot.exit_points_in_body[i] + self.position
-        length = float(np.linalg.norm(wrap.drone.state.position_in_world - exit_point))
-        self.L0[i] = self._L0_previous[i] = min(max(length, 0.0), self.wire_capacity)
-        fleet.wraps[i] = wrap
-        self._event(self._now, "wire_carried", winch=i, drone=drone, length=float(self.L0[i]))
-        return wrap
-
-    def drive_drum(self, winch: int, rate: float) -> None:
-        """Set drum ``winch``'s paid-out rate [m/s] (the payout loop of :mod:`sim.wrap`);
-        the integrator carries it on from there."""
-        self._x[6 + winch] = rate
-        self._x_now[6 + winch] = rate
-
-    def anchor_carried_wire(self, winch: int, anchor_in_world: ArrayLike, wound: float) -> None:
-        """Tie a carried wire at ``anchor_in_world`` with ``wound`` [m] of it round the pillar.
-
-        The free length becomes ``L0 - wound`` and the encoder offset grows by
-        ``wound``, so the encoder reading does not jump.
-        """
-        i = self.wires.check_winch(winch)
-        self.wires.attach(i, anchor_in_world)
-        self.L0[i] -= wound
-        self._L0_previous[i] -= wound
-        self.encoder_offsets[i] += wound
-        self._event(self._now, "wire_attached", winch=i, length=float(self.L0[i]))
-
-    def release_anchored_wire(self, winch: int) -> None:
-        """Untie an anchored carried wire: its wound part is free wire again."""
-        i = self.wires.check_winch(winch)
-        self.wires.detach(i)
-        self.L0[i] += self.encoder_offsets[i]
-        self._L0_previous[i] += self.encoder_offsets[i]
-        self.encoder_offsets[i] = 0.0
-        self._event(self._now, "wire_detached", winch=i)

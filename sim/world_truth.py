@@ -1,0 +1,96 @@
+"""What a :class:`sim.world.SimWorld` reports: true pose, rates, encoders, ``truth()``.
+
+:class:`WorldTruthMixin` holds the state-out part of the world's API (the ground
+truth the ``/sim/truth`` topic records and the encoder readings the robot backend
+sees). It keeps no state of its own: it reads the world's body state, the
+velocity estimate ``_x_now``, wires, winches, payloads and drone fleet.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from cubix_mission.spatial import quat_xyzw_from_matrix, transform_from
+from sim.body import MassProperties
+
+__all__ = ["WorldTruthMixin"]
+
+Array = NDArray[np.float64]
+
+
+class WorldTruthMixin:
+    """The state-out methods of :class:`sim.world.SimWorld` (a mixin of it)."""
+
+    @property
+    def transform_body_to_world(self) -> Array:
+        """True body pose (4x4)."""
+        return transform_from(self.rotation, self.position)
+
+    @property
+    def twist_in_world(self) -> Array:
+        """True body twist ``[v; omega]`` at the current step [m/s, rad/s]."""
+        return self._x_now[:6].copy()
+
+    @property
+    def paid_out_rates(self) -> Array:
+        """True drum rates ``dL0/dt`` at the current step [m/s]."""
+        return self._x_now[6:].copy()
+
+    @property
+    def mass_properties(self) -> MassProperties:
+        """Mass properties of the body (with a hooked payload) as simulated."""
+        return self._props
+
+    def encoder_readings(self) -> tuple[Array, Array]:
+        """Encoder paid-out lengths [m] and rates [m/s]."""
+        if self._fleet is not None and self._fleet.wraps:
+            return self.encoders.measure(
+                self.L0 + self.encoder_offsets, self._L0_previous + self.encoder_offsets, self.dt
+            )
+        return self.encoders.measure(self.L0, self._L0_previous, self.dt)
+
+    def truth(self) -> dict[str, Any]:
+        """Ground truth of this step as JSON-ready plain data (the ``/sim/truth`` topic)."""
+        wires = self.wires
+        x = self._x_now
+        payloads = {
+            name: {
+                "position_in_world": box.position.tolist(),
+                "quat_xyzw": quat_xyzw_from_matrix(box.rotation).tolist(),
+                "hooked": False,
+            }
+            for name, box in self.payloads.items()
+        }
+        if self._hooked is not None:
+            T = self.payload_pose(self._hooked.name)
+            payloads[self._hooked.name] = {
+                "position_in_world": T[:3, 3].tolist(),
+                "quat_xyzw": quat_xyzw_from_matrix(T[:3, :3]).tolist(),
+                "hooked": True,
+            }
+        exits = wires.exit_points_in_world(self.rotation, self.position)
+        return {
+            "t": self._now,
+            "position_in_world": self.position.tolist(),
+            "quat_xyzw": quat_xyzw_from_matrix(self.rotation).tolist(),
+            "linear_velocity_in_world": x[:3].tolist(),
+            "angular_velocity_in_world": x[3:6].tolist(),
+            "tensions": wires.tensions.tolist(),
+            "unstretched_lengths": self.L0.tolist(),
+            "paid_out_rates": x[6:].tolist(),
+            "winch_currents": self.winches.currents.tolist(),
+            "winch_modes": [int(v) for v in self.winches.modes],
+            "attached": [bool(v) for v in wires.attached],
+            "broken": [bool(v) for v in wires.broken],
+            "anchors_in_world": [
+                wires.anchors_in_world[i].tolist() if wires.attached[i] else None
+                for i in range(self.num_winches)
+            ],
+            "exit_points_in_world": exits.tolist(),
+            "contact_forces": self._integrator.contact_normal_forces.tolist(),
+            "payloads": payloads,
+            **self._drone_truth_fields(),
+        }
