@@ -16,6 +16,15 @@ whether a payload is hooked, and for every ``move`` samples the whole spline:
   be produced is reported with the wire that limits it and where);
 
 and for direct ``tension`` steps, that the targets are within the bounds.
+
+Before the steps, the start state (:mod:`cubix_mission.preflight_geometry`:
+the body above the ground, below the ceiling and clear of trunks, pillars,
+platforms and payloads; anchors outside the body and within the drum; drones
+outside pillars) and the plan's order and timing: wires are attached before
+they are tensioned, moved on or released and attached only once, a payload is
+hooked before it is released and only one at a time, a ``parallel`` group
+drives the body from at most one child, no step's ``timeout`` is shorter than
+its own moves, ramps and holds, and ``max_duration`` covers them all.
 A ``move`` after direct-tension steps starts where physics leaves the robot,
 which the plan does not know: its spline is checked from its first via pose
 (or only at its target).
@@ -32,6 +41,7 @@ from cubix_mission.feasibility import capacity_margin
 from cubix_mission.kinematics import WireLayout, exit_points_in_world
 from cubix_mission.mission.model import Mission, PoseSpec, StepSpec
 from cubix_mission.obstacles import obstacles_of
+from cubix_mission.preflight_geometry import check_anchor, check_start
 from cubix_mission.spatial import matrix_from_rpy
 from cubix_mission.trajectory import Pose, Trajectory
 from cubix_mission.wire_speed import check_wire_speeds
@@ -80,7 +90,8 @@ class PreflightReport:
             margin = (
                 "" if s.worst_margin is None else f" (worst capacity margin {s.worst_margin:.1f} N)"
             )
-            lines.append(f"  [{mark}] {s.index:>2} {s.name} ({s.kind}){margin}")
+            index = "--" if s.index < 0 else f"{s.index:>2}"
+            lines.append(f"  [{mark}] {index} {s.name} ({s.kind}){margin}")
             lines += [f"         - {p}" for p in s.problems]
             lines += [f"         . {n}" for n in s.notes]
         return "\n".join(lines)
@@ -118,6 +129,7 @@ class _Plan:
         self.dist = disturbance
         self.attached: dict[str, object] = {}
         self.pose: Pose | None = _pose(mission.start)
+        self.start_pose = self.pose
         self.body = BodyModel(self.robot)
         self.payload = None
         c = mission.control
@@ -138,37 +150,84 @@ def check_mission(
 ) -> PreflightReport:
     """Check every step of ``mission``; see the module docstring for what is checked."""
     plan = _Plan(mission, disturbance or Disturbance())
-    verdicts: list[StepVerdict] = []
+    start = StepVerdict(-1, "start", "setup")
+    for problem in check_start(mission, plan.pose.transform):
+        start.fail(problem)
+    planned = sum(planned_duration(s) for s in mission.steps)
+    if planned > mission.max_duration:
+        start.fail(
+            f"max_duration {mission.max_duration:g} s is shorter than the plan's own "
+            f"{planned:.1f} s of moves, ramps and holds"
+        )
+    verdicts: list[StepVerdict] = [start]
     for spec in mission.steps:
         _check_step(plan, spec, verdicts, samples)
     return PreflightReport(mission.name, verdicts)
+
+
+#: step kinds that drive the body (a pose reference or tension targets): two of them
+#: in one ``parallel`` group would fight over the winches
+DRIVING_KINDS = ("move", "tension", "tension_up", "hold")
+
+
+def planned_duration(spec: StepSpec) -> float:
+    """The least time a step takes by its own parameters [s] (moves, ramps, holds)."""
+    p = spec.params
+    if spec.kind == "parallel":
+        return max((planned_duration(c) for c in spec.children), default=0.0)
+    return {
+        "move": lambda: p["duration"] + p["settle"],
+        "tension": lambda: p["ramp"] + p["hold"],
+        "hold": lambda: p["duration"],
+        "tension_up": lambda: p["settle_time"],
+        "release_anchor": lambda: p["slack_time"],
+    }.get(spec.kind, lambda: 0.0)()
 
 
 def _check_step(plan: _Plan, spec: StepSpec, out: list, samples: int) -> None:
     v = StepVerdict(spec.index, spec.name, spec.kind)
     out.append(v)
     p = spec.params
+    own = planned_duration(spec)
+    if spec.timeout < own:
+        v.fail(f"timeout {spec.timeout:g} s is shorter than the step's own {own:.1f} s")
     if spec.kind == "parallel":
+        driving = [c.name for c in spec.children if c.kind in DRIVING_KINDS]
+        if len(driving) > 1:
+            v.fail(
+                f"{', '.join(driving)} would drive the body at the same time (a parallel "
+                f"group may hold at most one of {', '.join(DRIVING_KINDS)})"
+            )
         for child in spec.children:
             _check_step(plan, child, out, samples)
         _check_parallel_deploys(plan, spec, v)
         return
     if spec.kind == "attach_anchor":
-        for name in p["wires"]:
-            plan.attached[name] = plan.mission.wire(name)
+        _check_attach(plan, p["wires"], v)
     elif spec.kind == "deploy_anchor":  # a drone ties it at its expected anchor
+        if p["wire"] in plan.attached:
+            v.fail(f"wire {p['wire']} is attached already")
         _check_deploy(plan, spec, v)
         plan.attached[p["wire"]] = plan.mission.wire(p["wire"])
     elif spec.kind == "release_anchor":
+        if p["wire"] not in plan.attached:
+            v.fail(f"wire {p['wire']} is released but was never deployed")
         plan.attached.pop(p["wire"], None)
     elif spec.kind == "attach_payload":
+        if plan.payload is not None:
+            v.fail(f"payload {plan.payload.name} is hooked already: release it first")
         plan.payload = plan.mission.environment.payload(p["payload"])
         pl = plan.payload
         plan.body.set_payload(pl.mass, pl.hook_offset_in_body, pl.inertia_about_com)
     elif spec.kind == "release_payload":
+        if plan.payload is None:
+            v.fail("no payload is hooked (no attach_payload before this step)")
         plan.payload = None
         plan.body.clear_payload()
     elif spec.kind == "tension":
+        missing = [w for w in p["targets"] if w not in plan.attached]
+        if missing:
+            v.fail(f"wires {', '.join(missing)} are not attached before this tension step")
         for wire, f in p["targets"].items():
             if not plan.f_min <= f <= plan.f_max:
                 v.fail(f"wire {wire}: target {f} N outside [{plan.f_min}, {plan.f_max}] N")
@@ -179,6 +238,18 @@ def _check_step(plan: _Plan, spec: StepSpec, out: list, samples: int) -> None:
             v.fail(f"wires {', '.join(missing)} are not attached before tension_up")
     elif spec.kind == "move":
         _check_move(plan, spec, v, samples)
+
+
+def _check_attach(plan: _Plan, wires: list[str], v: StepVerdict) -> None:
+    """Each wire tied once, to an anchor it can reach from the plan's pose."""
+    for name in wires:
+        wire = plan.mission.wire(name)
+        if name in plan.attached:
+            v.fail(f"wire {name} is attached already")
+        elif plan.pose is not None and plan.pose is not plan.start_pose:
+            for problem in check_anchor(plan.mission, wire, plan.pose.transform):
+                v.fail(problem)  # from the start pose: the start verdict has them
+        plan.attached[name] = wire
 
 
 def _check_move(plan: _Plan, spec: StepSpec, v: StepVerdict, samples: int) -> None:

@@ -6,14 +6,19 @@ returns plain Python data plus the line of each field path, and through
 collects *every* problem as a :class:`Problem` naming file, line and field path
 (``steps[3].move.duration``). Unknown keys are problems, never silently ignored.
 
-Safety: aliases and merge keys are refused (no alias bombs), nesting depth and
-file size are bounded, and non-finite numbers are refused where a number is
-expected.
+Safety: only regular files are read (a FIFO, a device such as ``/dev/zero`` or a
+directory is refused before it is opened for reading, so nothing hangs or fills
+memory), file size is bounded, aliases and merge keys are refused (no alias
+bombs), nesting depth is bounded, integers too long to convert are refused at
+their line, and every number must be finite and within its field's range (or
+:data:`MAX_MAGNITUDE` where a field states no range).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import stat
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,10 +28,21 @@ import yaml
 
 from cubix_mission.errors import MissionError
 
-__all__ = ["Problem", "ProblemList", "YamlDocument", "load_yaml", "Reader", "format_path"]
+__all__ = [
+    "Problem",
+    "ProblemList",
+    "YamlDocument",
+    "load_yaml",
+    "read_regular_file",
+    "Reader",
+    "format_path",
+]
 
 MAX_FILE_BYTES = 2_000_000
 MAX_DEPTH = 40
+#: bound of a number whose field states no range of its own: far beyond anything
+#: physical, far below where float arithmetic overflows
+MAX_MAGNITUDE = 1e9
 
 
 @dataclass(frozen=True)
@@ -93,6 +109,7 @@ class YamlDocument:
     data: Any
     lines: dict[tuple, int]
     file: str
+    text: str = ""
 
     def line_of(self, path: tuple) -> int | None:
         """Line of ``path``, or of its nearest ancestor that has one."""
@@ -117,7 +134,7 @@ def _construct(node: yaml.Node, path: tuple, lines: dict, depth: int, loader) ->
                 raise yaml.MarkedYAMLError(
                     None, None, "mapping keys must be plain scalars", key_node.start_mark
                 )
-            key = loader.construct_object(key_node, deep=True)
+            key = _scalar(key_node, loader)
             if not isinstance(key, str):
                 key = str(key)
             if key in out:
@@ -131,7 +148,70 @@ def _construct(node: yaml.Node, path: tuple, lines: dict, depth: int, loader) ->
             _construct(item, (*path, i), lines, depth + 1, loader)
             for i, item in enumerate(node.value)
         ]
-    return loader.construct_object(node, deep=True)
+    return _scalar(node, loader)
+
+
+def _scalar(node: yaml.Node, loader) -> Any:
+    """A scalar's value; a value the constructor cannot build (an integer of more
+    than 4300 digits, a date like 2024-13-45) is a YAML error at its line."""
+    try:
+        return loader.construct_object(node, deep=True)
+    except (ValueError, OverflowError) as e:
+        text = str(getattr(node, "value", ""))
+        shown = text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
+        raise yaml.MarkedYAMLError(
+            None, None, f"cannot read the value {shown!r}: {e}", node.start_mark
+        ) from e
+
+
+_FILE_KINDS = (
+    (stat.S_ISDIR, "a directory"),
+    (stat.S_ISFIFO, "a named pipe (FIFO)"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+    (stat.S_ISSOCK, "a socket"),
+)
+
+
+def _not_regular(mode: int) -> str | None:
+    if stat.S_ISREG(mode):
+        return None
+    return next((what for test, what in _FILE_KINDS if test(mode)), "not a regular file")
+
+
+def read_regular_file(
+    path: str | Path, max_bytes: int, exc_type: type[Exception] = MissionError, what: str = "file"
+) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``.
+
+    The file type is checked with ``stat`` before the file is opened, and again on
+    the open descriptor (opened non-blocking, so a FIFO swapped in between cannot
+    block), and at most ``max_bytes + 1`` bytes are read: a FIFO, ``/dev/zero``,
+    a directory or a file that grows is refused at once.
+
+    Raises:
+        exc_type: ``<path>: ...`` naming what the path is and what was expected.
+    """
+    name = str(path)
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as e:
+        raise exc_type(f"{name}: cannot read {what}: {e.strerror or e}") from e
+    kind = _not_regular(mode)
+    if kind is not None:
+        raise exc_type(f"{name}: cannot read {what}: it is {kind}, not a regular file")
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+        with os.fdopen(fd, "rb") as f:
+            kind = _not_regular(os.fstat(f.fileno()).st_mode)
+            if kind is not None:
+                raise exc_type(f"{name}: cannot read {what}: it is {kind}, not a regular file")
+            data = f.read(max_bytes + 1)
+    except OSError as e:
+        raise exc_type(f"{name}: cannot read {what}: {e.strerror or e}") from e
+    if len(data) > max_bytes:
+        raise exc_type(f"{name}: {what} is larger than {max_bytes} bytes")
+    return data
 
 
 def load_yaml(
@@ -145,16 +225,10 @@ def load_yaml(
     """
     name = str(source)
     if text is None:
-        p = Path(source)
+        data = read_regular_file(source, MAX_FILE_BYTES, exc_type)
         try:
-            size = p.stat().st_size
-        except OSError as e:
-            raise exc_type(f"{name}: cannot read file: {e.strerror or e}") from e
-        if size > MAX_FILE_BYTES:
-            raise exc_type(f"{name}: file is {size} bytes, larger than {MAX_FILE_BYTES}")
-        try:
-            text = p.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as e:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as e:
             raise exc_type(f"{name}: cannot read file as UTF-8 text: {e}") from e
     elif len(text) > MAX_FILE_BYTES:
         raise exc_type(f"{name}: text is larger than {MAX_FILE_BYTES} bytes")
@@ -174,7 +248,7 @@ def load_yaml(
         raise exc_type(f"{name}: YAML error: {e}") from e
     except RecursionError as e:
         raise exc_type(f"{name}: YAML nesting too deep") from e
-    return YamlDocument(data=data, lines=lines, file=name)
+    return YamlDocument(data=data, lines=lines, file=name, text=text)
 
 
 _MISSING = object()
@@ -224,13 +298,18 @@ class Reader:
 
     # -- typed getters -----------------------------------------------------
     def raw(self, key: str, default: Any = _MISSING) -> Any:
+        """The value of ``key``; ``key: null`` counts as "not given" only where the
+        field's default is None (optional), otherwise it is a problem at its line."""
         self._seen.add(key)
         if key not in self.data:
             if default is _MISSING:
                 self.error(f"missing required field {key!r}")
                 return None
             return default
-        return self.data[key]
+        value = self.data[key]
+        if value is None and default is not None:
+            self.error("expected a value, got nothing (null)", key)
+        return value
 
     def section(self, key: str, required: bool = True) -> Reader | None:
         self._seen.add(key)
@@ -272,55 +351,102 @@ class Reader:
         )
 
     def check_number(self, value, key, *, lo=None, hi=None, lo_open=False, integer=False, unit=""):
+        """``value`` as a float (an int with ``integer``) within ``[lo, hi]`` [unit]
+        (``(lo, hi]`` with ``lo_open``); an unstated bound is +-:data:`MAX_MAGNITUDE`."""
         u = f" {unit}" if unit else ""
         if isinstance(value, bool) or not isinstance(value, int | float):
-            self.error(f"expected a number{u}, got {_kind(value)} {value!r}", key)
+            self.error(f"expected a number{u}, got {_kind(value)} {_show(value)}", key)
             return None
         if integer and not isinstance(value, int):
-            self.error(f"expected a whole number, got {value!r}", key)
+            self.error(f"expected a whole number, got {_show(value)}", key)
             return None
-        if not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value):
             self.error(f"expected a finite number{u}, got {value!r}", key)
             return None
-        if lo is not None and (value <= lo if lo_open else value < lo):
-            op = ">" if lo_open else ">="
-            self.error(f"must be {op} {lo}{u}, got {value!r}", key)
+        lo_bound = -MAX_MAGNITUDE if lo is None else lo
+        hi_bound = MAX_MAGNITUDE if hi is None else hi
+        # compare as given (a 400-digit int does not convert to float, but compares)
+        if value <= lo_bound if (lo_open and lo is not None) else value < lo_bound:
+            op = ">" if lo_open and lo is not None else ">="
+            self.error(f"must be {op} {_show(lo_bound)}{u}, got {_show(value)}", key)
             return None
-        if hi is not None and value > hi:
-            self.error(f"must be <= {hi}{u}, got {value!r}", key)
+        if value > hi_bound:
+            self.error(f"must be <= {_show(hi_bound)}{u}, got {_show(value)}", key)
             return None
         return int(value) if integer else float(value)
 
-    def vector(self, key: str, size: int, default: Any = _MISSING, *, unit: str = "") -> Any:
+    def vector(
+        self,
+        key: str,
+        size: int,
+        default: Any = _MISSING,
+        *,
+        unit: str = "",
+        limit: float = MAX_MAGNITUDE,
+        positive: bool = False,
+    ) -> Any:
+        """A list of ``size`` finite numbers, each within +-``limit`` [unit] (and
+        > 0 with ``positive``)."""
         value = self.raw(key, default)
         if value is None or (value is default and default is not _MISSING):
             return value
-        return self.check_vector(value, key, size, unit=unit)
+        return self.check_vector(value, key, size, unit=unit, limit=limit, positive=positive)
 
-    def check_vector(self, value, key, size, *, unit=""):
+    def check_vector(self, value, key, size, *, unit="", limit=MAX_MAGNITUDE, positive=False):
         u = f" [{unit}]" if unit else ""
         if not isinstance(value, list) or len(value) != size:
-            self.error(f"expected a list of {size} numbers{u}, got {value!r}", key)
+            self.error(f"expected a list of {size} numbers{u}, got {_show(value)}", key)
             return None
         out = []
         for v in value:
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                self.error(f"expected {size} finite numbers{u}, got {value!r}", key)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or (isinstance(v, float) and not math.isfinite(v))
+            ):
+                self.error(f"expected {size} finite numbers{u}, got {_show(value)}", key)
+                return None
+            if not -limit <= v <= limit:
+                self.error(
+                    f"each component must be within +-{_show(limit)}{u}, got {_show(value)}",
+                    key,
+                )
+                return None
+            if positive and v <= 0:
+                self.error(f"each component must be > 0{u}, got {_show(value)}", key)
                 return None
             out.append(float(v))
         return out
+
+    def name(self, key: str, what: str, default: Any = _MISSING, *, max_length: int = 64):
+        """A name used in file names and log topics: 1 to ``max_length`` letters,
+        digits, ``_`` or ``-``."""
+        value = self.string(key, default)
+        if value is None or (value is default and default is not _MISSING):
+            return value
+        if not value or not set(value) <= NAME_CHARACTERS:
+            self.error(f"{what} must be letters, digits, '_' or '-', got {_show(value)}", key)
+            return None
+        if len(value) > max_length:
+            self.error(
+                f"{what} must be at most {max_length} characters (it names files and log "
+                f"topics), got {len(value)}",
+                key,
+            )
+            return None
+        return value
 
     def string(self, key: str, default: Any = _MISSING, *, choices: Iterable[str] | None = None):
         value = self.raw(key, default)
         if value is None or (value is default and default is not _MISSING):
             return value
         if not isinstance(value, str):
-            self.error(f"expected a string, got {_kind(value)} {value!r}", key)
+            self.error(f"expected a string, got {_kind(value)} {_show(value)}", key)
             return None
         if choices is not None:
             choices = list(choices)
             if value not in choices:
-                self.error(f"must be one of {', '.join(choices)}; got {value!r}", key)
+                self.error(f"must be one of {', '.join(choices)}; got {_show(value)}", key)
                 return None
         return value
 
@@ -329,7 +455,7 @@ class Reader:
         if value is None or (value is default and default is not _MISSING):
             return value
         if not isinstance(value, bool):
-            self.error(f"expected true or false, got {value!r}", key)
+            self.error(f"expected true or false, got {_show(value)}", key)
             return None
         return value
 
@@ -343,6 +469,20 @@ class Reader:
         except (ValueError, TypeError) as e:
             self.error(str(e), key)
             return None
+
+
+#: characters of a name (mission, environment item, drone)
+NAME_CHARACTERS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
+
+
+def _show(value: Any) -> str:
+    """``repr`` of a value for a message, shortened (a 400-digit integer, a long string)."""
+    if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
+    if isinstance(value, float) and value.is_integer() and abs(value) >= 1e6:
+        return f"{value:g}"
+    text = repr(value)
+    return text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
 
 
 def _kind(value: Any) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from cubix_mission.environment import Environment, Pillar
+from cubix_mission.mission.limits import MAX_NAME_LENGTH, WORLD_EXTENT
 from cubix_mission.mission.link_types import PROTOCOL_LINK_TYPES, parse_link_fields
 from cubix_mission.mission.model import CameraSpec, DroneSpec, PoseSpec, StepSpec, WireSpec
 from cubix_mission.spatial import matrix_from_rpy
@@ -38,32 +39,31 @@ __all__ = [
 
 #: link types a mission may name (factories in :mod:`cubix_mission.mission.drones`)
 LINK_TYPES = ("sim", "mavlink", "tello")
-_NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
 _REFINEMENTS = ("none", "subpix", "apriltag", "edges")
 
 
-def parse_drones(r: Reader, wires: tuple[WireSpec, ...], env: Environment) -> tuple:
-    """The ``drones`` section (module docstring)."""
+def parse_drones(r: Reader, wires: tuple[WireSpec, ...], env: Environment, declared=()) -> tuple:
+    """The ``drones`` section (module docstring). ``declared``: every wire name the
+    file declares, also of wires with errors (already reported at their own line,
+    so a drone carrying one is not reported a second time)."""
     out: list[DroneSpec] = []
     deployed = {w.name for w in wires if w.pillar is not None}
+    broken = set(declared) - {w.name for w in wires}
     carried: dict[str, str] = {}
     for path, data in r.items("drones", required=False):
         d = r.sub(path, data)
-        name = d.string("name")
-        if name is not None and (not name or not set(name) <= _NAME_OK):
-            d.error(f"drone name must be letters, digits, '_' or '-', got {name!r}", "name")
-            name = None
+        name = d.name("name", "drone name", max_length=MAX_NAME_LENGTH)
         if name is not None and name in [x.name for x in out]:
             d.error(f"drone name {name!r} is used twice", "name")
         link, params = _link(d)
         start = d.section("start", required=True)
         position = yaw = None
         if start is not None:
-            position = start.vector("position", 3, unit="m")
+            position = start.vector("position", 3, unit="m", limit=WORLD_EXTENT)
             yaw = start.number("yaw_deg", 0.0, lo=-180.0, hi=180.0, unit="deg")
             start.finish()
         carries = d.string("carries", None)
-        if carries is not None:
+        if carries is not None and carries not in broken:
             if carries not in deployed:
                 d.error(
                     f"drone {name} carries {carries!r}, which is not a wire deployed round a "
@@ -121,7 +121,7 @@ def _camera(d: Reader) -> CameraSpec | None:
     scale = c.number("scale", base.scale, lo=0.05, hi=1.0)
     rate = c.number("rate_hz", base.rate_hz, lo=1.0, hi=120.0, unit="Hz")
     latency = c.number("latency", base.latency, lo=0.0, hi=0.9, unit="s")
-    position = c.vector("position_in_body", 3, list(base.position_in_body), unit="m")
+    position = c.vector("position_in_body", 3, list(base.position_in_body), unit="m", limit=1.0)
     pitch = c.number("pitch_deg", 0.0, lo=-90.0, hi=90.0, unit="deg")
     refinement = c.string("refinement", base.refinement, choices=_REFINEMENTS)
     c.finish()
@@ -142,7 +142,7 @@ def _guidance(d: Reader) -> GuidanceConfig | None:
         return GuidanceConfig()
     values = {}
     for f in fields(GuidanceConfig):
-        v = g.number(f.name, getattr(GuidanceConfig(), f.name), lo=0.0, lo_open=True)
+        v = g.number(f.name, getattr(GuidanceConfig(), f.name), lo=0.0, lo_open=True, hi=1e4)
         if v is None:
             return None
         values[f.name] = v
@@ -256,7 +256,7 @@ def _p_deploy_anchor(p: Reader, ctx):
         p.error(f"wire {wire} is declared round pillar {pillar_of_wire}, not {pillar}", "pillar")
         pillar = None
     found = [x for x in ctx["env"].pillars if x.name == pillar]
-    height = p.number("height", unit="m")
+    height = p.number("height", lo=-WORLD_EXTENT, hi=WORLD_EXTENT, unit="m")
     if found and height is not None:
         x = found[0]
         margin = 0.1

@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from cubix_mission.errors import ConfigError
-from cubix_mission.yamlio import Reader
+from cubix_mission.yamlio import Reader, read_regular_file
 
 __all__ = ["PROTOCOL_LINK_TYPES", "parse_link_fields", "create_protocol_link"]
 
@@ -52,6 +52,10 @@ def _url(value: Any) -> str:
             f"expected a pymavlink connection string (udpin:HOST:PORT, udpout:HOST:PORT, "
             f"tcp:HOST:PORT or a serial device), got {value!r}"
         )
+    rest = value.split(":", 1)[1] if ":" in value and not value.startswith("/dev/") else ""
+    port = rest.rsplit(":", 1)[1] if ":" in rest else ""
+    if port and (not port.isdigit() or not 1 <= int(port) <= 65535):
+        raise ValueError(f"port {port!r} of {value!r} must be a number in 1..65535")
     return value
 
 
@@ -65,6 +69,8 @@ def _key_file(r: Reader):
         if not path.is_absolute() and r.doc.file is not None:
             path = Path(r.doc.file).parent / path
         try:
+            # a regular file of key size: a FIFO or /dev/zero is refused before reading
+            read_regular_file(path, 4096, ConfigError, "MAVLink signing key file")
             load_signing_key(path)
         except ConfigError as e:
             raise ValueError(str(e)) from e

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from cubix_mission.errors import MissionError
 from cubix_mission.mission.drone_schema import parse_drones, resolve_deployed_anchors
+from cubix_mission.mission.limits import MAX_DURATION, MAX_NAME_LENGTH
 from cubix_mission.mission.model import Mission
 from cubix_mission.mission.section_schema import (
     NAME_OK,
@@ -29,7 +30,22 @@ from cubix_mission.mission.section_schema import (
 from cubix_mission.mission.step_schema import parse_steps
 from cubix_mission.yamlio import ProblemList, Reader, load_yaml
 
-__all__ = ["load_mission", "parse_mission"]
+__all__ = ["load_mission", "parse_mission", "NAME_OK"]
+
+
+def _backend(r: Reader) -> str | None:
+    """``backend``: an installed backend's name (entry points ``cubix_mission.backends``)."""
+    from cubix_mission.backends import available_backends
+
+    value = r.string("backend", "sim")
+    choices = available_backends()
+    if value is not None and value not in choices:
+        r.error(
+            f"unknown backend {value!r}; installed backends: {', '.join(choices) or 'none'}",
+            "backend",
+        )
+        return None
+    return value
 
 
 def load_mission(path: str | Path) -> Mission:
@@ -38,30 +54,27 @@ def load_mission(path: str | Path) -> Mission:
     Raises:
         MissionError: with every problem found, each naming file, line and field.
     """
-    doc = load_yaml(path, exc_type=MissionError)
-    text = Path(path).read_text(encoding="utf-8")
-    return parse_mission(doc, text, base_dir=Path(path).parent)
+    doc = load_yaml(path, exc_type=MissionError)  # a regular file of bounded size, read once
+    return parse_mission(doc, doc.text, base_dir=Path(path).parent)
 
 
 def parse_mission(doc, text: str, base_dir: Path = Path(".")) -> Mission:
     problems = ProblemList()
     r = Reader(doc, problems)
-    name = r.string("name")
-    if name is not None and (not name or not set(name) <= NAME_OK):
-        r.error(f"mission name must be letters, digits, '_' or '-', got {name!r}", "name")
+    name = r.name("name", "mission name", max_length=MAX_NAME_LENGTH)
     description = r.string("description", "")
-    backend = r.string("backend", "sim")
+    backend = _backend(r)
     seed = r.number("seed", 0, lo=0, hi=2**63 - 1, integer=True)
-    max_duration = r.number("max_duration", 600.0, lo=0.0, lo_open=True, hi=86400.0, unit="s")
+    max_duration = r.number("max_duration", 600.0, lo=0.0, lo_open=True, hi=MAX_DURATION, unit="s")
 
     robot = parse_robot(r, base_dir)
-    control = parse_control(r)
+    control = parse_control(r, robot)
     log = parse_log(r)
     size = robot.size if robot is not None else 0.26
     start = parse_start(r, size)
     environment = parse_environment(r, robot, start)
     wires, declared = parse_wires(r, robot, environment)
-    drones = parse_drones(r, wires, environment)
+    drones = parse_drones(r, wires, environment, declared)
     steps = parse_steps(r, declared, environment, robot, control, wires, drones)
     wires = resolve_deployed_anchors(r, wires, steps, robot, start, environment)
     faults = parse_faults(r, declared)

@@ -27,9 +27,18 @@ from cubix_mission.environment import (
 )
 from cubix_mission.errors import ConfigError
 from cubix_mission.layouts import corner_name
+from cubix_mission.mission.limits import (
+    GAIN_LIMITS,
+    MAX_MASS,
+    MAX_NAME_LENGTH,
+    MAX_PAYLOAD_SIZE,
+    MAX_SIZE,
+    MIN_SIZE,
+    WORLD_EXTENT,
+)
 from cubix_mission.mission.model import ControlSpec, LogSpec, PoseSpec, WireSpec
 from cubix_mission.robot import Robot, load_robot
-from cubix_mission.yamlio import Reader
+from cubix_mission.yamlio import NAME_CHARACTERS, Reader
 
 __all__ = [
     "NAME_OK",
@@ -43,7 +52,8 @@ __all__ = [
 ]
 
 #: characters allowed in a mission name and in the name of an environment item
-NAME_OK = set("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_-")
+NAME_OK = set(NAME_CHARACTERS)
+_XYZ = {"unit": "m", "limit": WORLD_EXTENT}  #: a position in the world
 
 
 def parse_robot(r: Reader, base_dir: Path) -> Robot | None:
@@ -60,13 +70,15 @@ def parse_robot(r: Reader, base_dir: Path) -> Robot | None:
         return None
 
 
-def parse_control(r: Reader) -> ControlSpec:
+def parse_control(r: Reader, robot: Robot | None = None) -> ControlSpec:
     c = r.section("control", required=False)
     if c is None:
         return ControlSpec()
+    # the tension bounds may narrow the robot's, never widen them (winch rating)
+    rated = robot.f_max if robot is not None else 180.0
     rate = c.number("rate_hz", 1000.0, lo=10.0, hi=10000.0, unit="Hz")
-    f_min = c.number("f_min", None, lo=0.0, unit="N")
-    f_max = c.number("f_max", None, lo=0.0, lo_open=True, unit="N")
+    f_min = c.number("f_min", None, lo=0.0, hi=rated, unit="N")
+    f_max = c.number("f_max", None, lo=0.0, lo_open=True, hi=rated, unit="N")
     if f_min is not None and f_max is not None and f_min >= f_max:
         c.error(f"f_min ({f_min} N) must be below f_max ({f_max} N)", "f_min")
     feedforward = c.boolean("feedforward", True)
@@ -76,7 +88,10 @@ def parse_control(r: Reader) -> ControlSpec:
     gains = PidGains()
     g = c.section("gains", required=False)
     if g is not None:
-        values = {k: g.number(k, getattr(gains, k), lo=0.0) for k in PidGains.__dataclass_fields__}
+        values = {
+            k: g.number(k, getattr(gains, k), lo=0.0, hi=GAIN_LIMITS[k][0], unit=GAIN_LIMITS[k][1])
+            for k in PidGains.__dataclass_fields__
+        }
         g.finish()
         if all(v is not None for v in values.values()):
             gains = PidGains(**values)
@@ -108,8 +123,8 @@ def parse_start(r: Reader, size: float) -> PoseSpec:
     default_pos = [0.0, 0.0, size / 2]
     if s is None:
         return PoseSpec(np.array(default_pos), np.zeros(3))
-    pos = s.vector("position", 3, default_pos, unit="m")
-    rpy = s.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg")
+    pos = s.vector("position", 3, default_pos, **_XYZ)
+    rpy = s.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg", limit=180.0)
     s.finish()
     return PoseSpec(np.array(pos or default_pos), np.radians(rpy or [0.0, 0.0, 0.0]))
 
@@ -117,11 +132,9 @@ def parse_start(r: Reader, size: float) -> PoseSpec:
 def _named_items(r: Reader, key: str, seen: set[str]):
     for path, data in r.items(key, required=False):
         item = r.sub(path, data)
-        name = item.string("name")
+        name = item.name("name", "name", max_length=MAX_NAME_LENGTH)
         if name is not None:
-            if not name or not set(name) <= NAME_OK:
-                item.error(f"name must be letters, digits, '_' or '-', got {name!r}", "name")
-            elif name in seen:
+            if name in seen:
                 item.error(f"name {name!r} is used twice in the environment", "name")
             seen.add(name)
         yield item, name
@@ -135,19 +148,16 @@ def parse_environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Enviro
     ground = Ground()
     if g is not None:
         ground = Ground(
-            height=g.number("height", 0.0, unit="m") or 0.0,
+            height=g.number("height", 0.0, lo=-WORLD_EXTENT, hi=WORLD_EXTENT, unit="m") or 0.0,
             friction=g.number("friction", 0.6, lo=0.0, hi=5.0) or 0.6,
         )
         g.finish()
     seen: set[str] = set()
     frames, trees, pillars, platforms, payloads = [], [], [], [], []
     for f, name in _named_items(e, "frames", seen):
-        origin = f.vector("origin", 3, [0.0, 0.0, 0.0], unit="m")
-        size = f.vector("size", 3, unit="m")
+        origin = f.vector("origin", 3, [0.0, 0.0, 0.0], **_XYZ)
+        size = _size(f, "size", 3, None, MAX_SIZE)
         f.finish()
-        if size is not None and min(size) <= 0:
-            f.error(f"frame size must be positive, got {size}", "size")
-            size = None
         if name and origin is not None and size is not None:
             hx, hy, hz = 0.5 * size[0], 0.5 * size[1], size[2]
             anchors = []
@@ -157,15 +167,15 @@ def parse_environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Enviro
                 anchors.append(AnchorPoint(corner_name(k), p))
             frames.append(Frame(name, np.array(origin), np.array(size), tuple(anchors)))
     for t, name in _named_items(e, "trees", seen):
-        pos = t.vector("position", 2, unit="m")
+        pos = t.vector("position", 2, **_XYZ)
         radius = t.number("radius", 0.15, lo=0.01, hi=3.0, unit="m")
-        height = t.number("height", 5.0, lo=0.1, unit="m")
+        height = t.number("height", 5.0, lo=0.1, hi=200.0, unit="m")
         anchors = []
         for apath, adata in t.items("anchors"):
             a = t.sub(apath, adata)
-            aname = a.string("name")
-            aheight = a.number("height", lo=0.0, unit="m")
-            toward = a.vector("toward", 2, list(start.position[:2]), unit="m")
+            aname = a.name("name", "anchor name", max_length=MAX_NAME_LENGTH)
+            aheight = a.number("height", lo=0.0, hi=200.0, unit="m")
+            toward = a.vector("toward", 2, list(start.position[:2]), **_XYZ)
             a.finish()
             if None in (aname, aheight, pos, radius, toward, height):
                 continue
@@ -183,38 +193,48 @@ def parse_environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Enviro
         if name and pos is not None and radius is not None and height is not None:
             trees.append(Tree(name, np.array(pos), radius, height, tuple(anchors)))
     for p, name in _named_items(e, "platforms", seen):
-        center = p.vector("center", 3, unit="m")
-        size = p.vector("size", 2, unit="m")
+        center = p.vector("center", 3, **_XYZ)
+        size = _size(p, "size", 2, None, MAX_SIZE)
         p.finish()
         if name and center is not None and size is not None:
             platforms.append(Platform(name, np.array(center), np.array(size)))
     for p, name in _named_items(e, "payloads", seen):
-        pos = p.vector("position", 3, unit="m")
-        size = p.vector("size", 3, [0.15, 0.15, 0.15], unit="m")
-        mass = p.number("mass", lo=0.0, lo_open=True, hi=50.0, unit="kg")
+        pos = p.vector("position", 3, **_XYZ)
+        size = _size(p, "size", 3, [0.15, 0.15, 0.15], MAX_PAYLOAD_SIZE)
+        mass = p.number("mass", lo=0.0, lo_open=True, hi=MAX_MASS, unit="kg")
         default_hook = [
             0.0,
             0.0,
             -((robot.size if robot else 0.26) / 2 + (size[2] if size else 0.15) / 2 + 0.025),
         ]
-        hook = p.vector("hook_offset_in_body", 3, default_hook, unit="m")
+        hook = p.vector("hook_offset_in_body", 3, default_hook, unit="m", limit=2.0)
         p.finish()
         if name and None not in (pos, size, mass, hook):
             payloads.append(Payload(name, np.array(pos), np.array(size), mass, np.array(hook)))
+    tag_ids: dict[int, str] = {}  # AprilTag id -> where it is, over all pillars
     for p, name in _named_items(e, "pillars", seen):
-        pos = p.vector("position", 2, unit="m")
-        size = p.vector("size", 2, [0.35, 0.70], unit="m")
-        z_bottom = p.number("z_bottom", 0.0, unit="m")
-        z_top = p.number("z_top", unit="m")
+        pos = p.vector("position", 2, **_XYZ)
+        size = _size(p, "size", 2, [0.35, 0.70], MAX_SIZE)
+        z_bottom = p.number("z_bottom", 0.0, lo=-WORLD_EXTENT, hi=WORLD_EXTENT, unit="m")
+        z_top = p.number("z_top", lo=-WORLD_EXTENT, hi=WORLD_EXTENT, unit="m")
         tags = []
         for tpath, tdata in p.items("tags", required=False):
             tr = p.sub(tpath, tdata)
             tag_id = tr.number("id", lo=0, hi=586, integer=True)
             face = tr.string("face", choices=["+x", "-x", "+y", "-y"])
             tsize = tr.number("size", 0.16, lo=0.01, hi=2.0, unit="m")
-            theight = tr.number("height", unit="m")
-            offset = tr.number("offset", 0.0, unit="m")
+            theight = tr.number("height", lo=-WORLD_EXTENT, hi=WORLD_EXTENT, unit="m")
+            offset = tr.number("offset", 0.0, lo=-MAX_SIZE, hi=MAX_SIZE, unit="m")
             tr.finish()
+            if tag_id is not None and tag_id in tag_ids:
+                tr.error(
+                    f"AprilTag id {tag_id} is used twice (also on {tag_ids[tag_id]}): the "
+                    f"guidance could not tell the two apart",
+                    "id",
+                )
+                tag_id = None
+            elif tag_id is not None:
+                tag_ids[tag_id] = f"pillar {name}"
             if None not in (tag_id, face, tsize, theight, offset):
                 tags.append(AprilTagPlacement(tag_id, face, tsize, theight, offset))
         p.finish()
@@ -224,7 +244,15 @@ def parse_environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Enviro
             pillars.append(
                 Pillar(name, np.array(pos), np.array(size), z_bottom, z_top, tuple(tags))
             )
-    ceiling = e.number("ceiling", None, unit="m")
+    ceiling = e.number("ceiling", None, lo=-WORLD_EXTENT, hi=WORLD_EXTENT, unit="m")
+    body = robot.size if robot is not None else 0.26
+    if ceiling is not None and ceiling < ground.height + body:
+        e.error(
+            f"ceiling {ceiling} m must be at least the body's size ({body} m) above the "
+            f"ground ({ground.height} m)",
+            "ceiling",
+        )
+        ceiling = None
     e.finish()
     return Environment(
         ground,
@@ -235,6 +263,15 @@ def parse_environment(r: Reader, robot: Robot | None, start: PoseSpec) -> Enviro
         tuple(payloads),
         ceiling,
     )
+
+
+def _size(r: Reader, key: str, n: int, default, largest: float):
+    """An ``n``-component size [m], each edge within [MIN_SIZE, largest]."""
+    size = r.vector(key, n, default, unit="m", limit=largest, positive=True)
+    if size is not None and min(size) < MIN_SIZE:
+        r.error(f"each edge must be at least {MIN_SIZE} m, got {size}", key)
+        return None
+    return size
 
 
 def parse_wires(r: Reader, robot: Robot | None, env: Environment):
@@ -248,9 +285,9 @@ def parse_wires(r: Reader, robot: Robot | None, env: Environment):
     for path, data in r.items("wires"):
         w = r.sub(path, data)
         winch = w.number("winch", lo=0, hi=n_winch - 1, integer=True)
-        name = w.string("name", f"w{winch}" if winch is not None else "w?")
+        name = w.name("name", "wire name", f"w{winch}" if winch is not None else "w?")
         anchor = w.string("anchor", None)
-        position = w.vector("anchor_position", 3, None, unit="m")
+        position = w.vector("anchor_position", 3, None, **_XYZ)
         w.finish()
         if isinstance(w.data.get("name"), str):
             names.add(w.data["name"])
@@ -301,7 +338,7 @@ def parse_faults(r: Reader, wire_names) -> tuple:
         if not isinstance(data, dict):
             continue
         kind = f.string("kind")
-        time = f.number("time", lo=0.0, unit="s")
+        time = f.number("time", lo=0.0, hi=86400.0, unit="s")
         params = {k: f.raw(k) for k in data if k not in ("kind", "time")}
         if kind is None or time is None:
             continue

@@ -15,6 +15,7 @@ import numpy as np
 
 from cubix_mission.environment import Environment
 from cubix_mission.mission.drone_schema import DRONE_PARSERS
+from cubix_mission.mission.limits import MAX_DURATION, MAX_STEP_NAME_LENGTH, WORLD_EXTENT
 from cubix_mission.mission.model import STEP_KINDS, ControlSpec, OnFailure, PoseSpec, StepSpec
 from cubix_mission.yamlio import Reader, format_path
 
@@ -73,10 +74,15 @@ def _step(r: Reader, path: tuple, data: Any, index: int, ctx: dict) -> StepSpec 
     body = data[kind] if data[kind] is not None else {}
     p = r.sub((*path, kind), body)
     name = p.string("name", f"{kind}_{index}")
+    if name is not None and not 0 < len(name) <= MAX_STEP_NAME_LENGTH:
+        p.error(
+            f"step name must be 1 to {MAX_STEP_NAME_LENGTH} characters, got {len(name)}", "name"
+        )
+        name = None
     on_failure = p.string("on_failure", "abort", choices=[o.value for o in OnFailure])
     retries = p.number("retries", 1 if on_failure == "retry" else 0, lo=0, hi=20, integer=True)
     params, default_timeout, children = STEP_PARSERS[kind](p, ctx)
-    timeout = p.number("timeout", default_timeout, lo=0.0, lo_open=True, hi=86400.0, unit="s")
+    timeout = p.number("timeout", default_timeout, lo=0.0, lo_open=True, hi=MAX_DURATION, unit="s")
     p.finish()
     if params is None or None in (name, on_failure, retries, timeout):
         return None
@@ -112,13 +118,10 @@ def _pose(p: Reader, key: str, required: bool = True) -> PoseSpec | None:
     s = p.section(key, required=required)
     if s is None:
         return None
-    pos = s.vector("position", 3, unit="m")
-    rpy = s.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg")
+    pos = s.vector("position", 3, unit="m", limit=WORLD_EXTENT)
+    rpy = s.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg", limit=180.0)
     s.finish()
     if pos is None or rpy is None:
-        return None
-    if any(abs(a) > 180 for a in rpy):
-        s.error(f"rpy_deg angles must be within [-180, 180], got {rpy}", "rpy_deg")
         return None
     return PoseSpec(np.array(pos), np.radians(rpy))
 
@@ -145,9 +148,9 @@ def _p_attach_anchor(p: Reader, ctx):
 def _p_tension_up(p: Reader, ctx):
     wires = _wire_list(p, ctx)
     tension = p.number("tension", 10.0, lo=ctx["f_min"], hi=ctx["f_max"], unit="N")
-    settle_speed = p.number("settle_speed", 0.003, lo=0.0, lo_open=True, unit="m/s")
-    settle_time = p.number("settle_time", 0.5, lo=0.0, lo_open=True, unit="s")
-    max_reel_in = p.number("max_reel_in", 1.0, lo=0.0, lo_open=True, unit="m")
+    settle_speed = p.number("settle_speed", 0.003, lo=0.0, lo_open=True, hi=1.0, unit="m/s")
+    settle_time = p.number("settle_time", 0.5, lo=0.0, lo_open=True, hi=600.0, unit="s")
+    max_reel_in = p.number("max_reel_in", 1.0, lo=0.0, lo_open=True, hi=10.0, unit="m")
     damping = p.number("damping", 100.0, lo=0.0, hi=1000.0, unit="N s/m")
     params = {
         "wires": wires,
@@ -166,15 +169,15 @@ def _p_move(p: Reader, ctx):
     vias = []
     for vpath, vdata in p.items("via", required=False):
         v = p.sub(vpath, vdata)
-        pos = v.vector("position", 3, unit="m")
-        rpy = v.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg")
+        pos = v.vector("position", 3, unit="m", limit=WORLD_EXTENT)
+        rpy = v.vector("rpy_deg", 3, [0.0, 0.0, 0.0], unit="deg", limit=180.0)
         v.finish()
         if pos is None or rpy is None:
             return None, 1.0, []
         vias.append(PoseSpec(np.array(pos), np.radians(rpy)))
-    settle = p.number("settle", 0.5, lo=0.0, unit="s")
-    tol = p.number("tolerance", 0.02, lo=0.0, lo_open=True, unit="m")
-    tol_deg = p.number("tolerance_deg", 3.0, lo=0.0, lo_open=True, unit="deg")
+    settle = p.number("settle", 0.5, lo=0.0, hi=600.0, unit="s")
+    tol = p.number("tolerance", 0.02, lo=0.0, lo_open=True, hi=10.0, unit="m")
+    tol_deg = p.number("tolerance_deg", 3.0, lo=0.0, lo_open=True, hi=180.0, unit="deg")
     params = {
         "to": to,
         "duration": duration,
@@ -207,9 +210,38 @@ def _p_tension(p: Reader, ctx):
                 out[wname] = v
     ramp = p.number("ramp", 2.0, lo=0.0, hi=3600.0, unit="s")
     hold = p.number("hold", 0.0, lo=0.0, hi=3600.0, unit="s")
-    if targets is None or len(out) != len(targets) or ramp is None or hold is None:
+    expect = _expect(p)
+    if targets is None or len(out) != len(targets) or None in (ramp, hold, expect):
         return None, 1.0, []
-    return {"targets": out, "ramp": ramp, "hold": hold}, ramp + hold + 10.0, []
+    params = {"targets": out, "ramp": ramp, "hold": hold, "expect": expect}
+    return params, ramp + hold + 10.0, []
+
+
+def _expect(p: Reader) -> dict | None:
+    """``expect: {lift_off: bool, position: [x, y, z] m, tolerance: m}`` of a
+    ``tension`` step: what the body must have done by the end of ramp + hold."""
+    e = p.section("expect", required=False)
+    if e is None:
+        return {}
+    lift_off = e.boolean("lift_off", None)
+    position = e.vector("position", 3, None, unit="m", limit=WORLD_EXTENT)
+    tolerance = e.number("tolerance", 0.05, lo=0.0, lo_open=True, hi=10.0, unit="m")
+    e.finish()
+    if e.has("tolerance") and position is None and e.data.get("position") is None:
+        e.error("tolerance [m] needs a position [m] to compare with", "tolerance")
+        return None
+    if not e.data:
+        e.error("expected lift_off and/or position (with tolerance)")
+        return None
+    if tolerance is None or (e.has("position") and position is None):
+        return None
+    out: dict = {}
+    if lift_off is not None:
+        out["lift_off"] = lift_off
+    if position is not None:
+        out["position"] = np.array(position)
+        out["tolerance"] = tolerance
+    return out
 
 
 def _p_hold(p: Reader, ctx):
@@ -223,7 +255,7 @@ def _p_attach_payload(p: Reader, ctx):
     if name is not None and name not in names:
         p.error(f"unknown payload {name!r}; payloads: {', '.join(names) or 'none'}", "payload")
         name = None
-    max_distance = p.number("max_distance", 0.03, lo=0.0, lo_open=True, unit="m")
+    max_distance = p.number("max_distance", 0.03, lo=0.0, lo_open=True, hi=1.0, unit="m")
     return (
         (None if None in (name, max_distance) else {"payload": name, "max_distance": max_distance}),
         10.0,

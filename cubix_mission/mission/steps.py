@@ -14,6 +14,7 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from cubix_mission.dynamics import GRAVITY
 from cubix_mission.errors import CubixError
 from cubix_mission.mission.context import ControlMode, RunContext, TensionRamp
 from cubix_mission.mission.model import PoseSpec, StepSpec
@@ -221,7 +222,27 @@ class MoveStep(Step):
 
 class TensionStep(Step):
     """Ramp direct tension targets linearly over ``ramp`` seconds, then hold (the ramp
-    is evaluated at every control tick, :class:`~cubix_mission.mission.context.TensionRamp`)."""
+    is evaluated at every control tick, :class:`~cubix_mission.mission.context.TensionRamp`),
+    then check what the body did.
+
+    At the end of ramp + hold the step fails, with what was measured (odometry):
+
+    - by default, when the body did not respond at all: the targets pull up by more
+      than the model's weight (body + hooked payload) times ``1 + RESPONSE_MARGIN``,
+      evaluated along the wires at the measured pose, but the body rose less than
+      ``LIFT_OFF_RISE`` during the step (a heavier body than modelled, a snagged
+      body, slipping drums);
+    - with ``expect: {lift_off: true}`` unless the body rose at least
+      ``LIFT_OFF_RISE`` (``false``: unless it stayed within it);
+    - with ``expect: {position: [x, y, z], tolerance: m}`` unless the body is within
+      ``tolerance`` of ``position``.
+    """
+
+    #: rise that counts as lifting off [m]
+    LIFT_OFF_RISE = 0.03
+    #: fraction of the weight the targets' upward pull must exceed before a body
+    #: that does not rise is called unresponsive (the margin covers equilibria)
+    RESPONSE_MARGIN = 0.05
 
     def setup(self, ctx: RunContext) -> None:
         missing = [w for w in self.spec.params["targets"] if w not in ctx.attached]
@@ -239,13 +260,71 @@ class TensionStep(Step):
                 for w, f in p["targets"].items()
             }
         )
+        self._z0 = float(ctx.state.position_in_world[2])
+        self._z_max = self._z0
 
     def update(self, ctx: RunContext) -> StepStatus:
         p = self.spec.params
-        t = self.elapsed(ctx)
-        if t >= p["ramp"] + p["hold"]:
-            return self.succeed()
+        self._z_max = max(self._z_max, float(ctx.state.position_in_world[2]))
+        if self.elapsed(ctx) >= p["ramp"] + p["hold"]:
+            return self._outcome(ctx)
         return StepStatus.RUNNING
+
+    def _outcome(self, ctx: RunContext) -> StepStatus:
+        expect = self.spec.params.get("expect") or {}
+        s = ctx.state
+        rise = self._z_max - self._z0
+        rose = (
+            f"the body rose {rise * 1000:.0f} mm (odometry, z {self._z0:.3f} m -> max "
+            f"{self._z_max:.3f} m)"
+        )
+        if "lift_off" in expect:
+            lifted = rise >= self.LIFT_OFF_RISE
+            if lifted != expect["lift_off"]:
+                want = "lift off" if expect["lift_off"] else "stay down"
+                return self.fail(
+                    f"expected the body to {want} (rise {'>=' if expect['lift_off'] else '<'} "
+                    f"{self.LIFT_OFF_RISE * 1000:.0f} mm), but {rose}"
+                )
+        if "position" in expect:
+            error = float(np.linalg.norm(s.position_in_world - expect["position"]))
+            if error > expect["tolerance"]:
+                at = ", ".join(f"{x:.3f}" for x in s.position_in_world)
+                want = ", ".join(f"{x:.3f}" for x in expect["position"])
+                return self.fail(
+                    f"expected the body at ({want}) m within {expect['tolerance']} m, but it is "
+                    f"at ({at}) m, {error * 1000:.0f} mm away (odometry)"
+                )
+        pull, weight = self._upward_pull(ctx), self._weight(ctx)
+        if pull > weight * (1.0 + self.RESPONSE_MARGIN) and rise < self.LIFT_OFF_RISE:
+            return self.fail(
+                f"the body did not respond: the targets pull {pull:.1f} N up against a "
+                f"weight of {weight:.1f} N (model), but {rose}: heavier than modelled, "
+                f"caught, or slipping drums"
+            )
+        return self.succeed(f"{rose}" if rise >= self.LIFT_OFF_RISE else "")
+
+    def _upward_pull(self, ctx: RunContext) -> float:
+        """Vertical component of the tension targets along the wires at the measured
+        pose [N]."""
+        s = ctx.state
+        up = 0.0
+        for name, f in ctx.tension_targets.items():
+            wire = ctx.attached.get(name)
+            if wire is None:
+                continue
+            exit_w = s.rotation @ ctx.robot.exit_points_in_body[wire.winch] + s.position_in_world
+            d = np.asarray(wire.anchor_position, float) - exit_w
+            n = float(np.linalg.norm(d))
+            if n > 1e-9 and np.isfinite(n):
+                up += f * d[2] / n
+        return up
+
+    def _weight(self, ctx: RunContext) -> float:
+        mass = ctx.robot.mass
+        if ctx.payload is not None:
+            mass += ctx.mission.environment.payload(ctx.payload).mass
+        return mass * GRAVITY
 
 
 class HoldStep(Step):
