@@ -343,16 +343,25 @@ class PoseController:
             code = ck.pose_wrench_kernel(*self._args[:6])
             if code == 0:
                 code = self._finish_with(self.solver.solve(self.wire_matrix, self.output.reference))
-        solve_time = time.perf_counter() - t0
         if code < 0:
-            self._raise(code, state, reference)
+            self.raise_for(code, state, reference)
         if code == STATUS_FAILED:
-            self.solver.fallbacks += 1
-            sol = self.solver.solve_osqp(self.wire_matrix, self.output.reference)
-            self.solver.warm_start_from(sol)
-            self._active[:] = self.solver.warm_active
-            self._finish_with(sol)
-            solve_time = time.perf_counter() - t0
+            self.fall_back_to_osqp()
+        return self.publish(time.perf_counter() - t0)
+
+    def fall_back_to_osqp(self) -> None:
+        """Finish a tick whose compiled QP did not converge (kernel status
+        ``STATUS_FAILED``) with OSQP on the same W and wrench, counted in
+        ``solver.fallbacks``."""
+        self.solver.fallbacks += 1
+        sol = self.solver.solve_osqp(self.wire_matrix, self.output.reference)
+        self.solver.warm_start_from(sol)
+        self._active[:] = self.solver.warm_active
+        self._finish_with(sol)
+
+    def publish(self, solve_time: float) -> WinchCommand:
+        """The command of the tick the kernel last ran (also after a compiled control
+        cycle ran it), with :attr:`output` brought up to date."""
         o, sol = self.out, self._tension
         sol.status = TENSION_STATUSES[int(o[ck.O_STATUS])]
         sol.solve_time = solve_time
@@ -360,6 +369,16 @@ class PoseController:
         sol.solver = SOLVER_NAMES[int(o[ck.O_SOLVER])]
         self.output.integrating = o[ck.O_INTEGRATING] != 0.0
         return self._buf.command(self.output)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the tension QP runs inside the fused kernel (``"active_set"``)."""
+        return self._compiled
+
+    @property
+    def winch_index(self) -> NDArray[np.int64]:
+        """(m,) the robot winch of each layout wire."""
+        return self._buf.winch_index
 
     def _finish_with(self, sol: TensionSolution) -> int:
         """Second kernel half with tensions from another solver."""
@@ -376,7 +395,8 @@ class PoseController:
         ck.pose_finish_kernel(a[0], a[1], a[3], a[4], a[5], a[6])
         return code
 
-    def _raise(self, code: int, state: RobotState, reference: Any) -> None:
+    def raise_for(self, code: int, state: RobotState, reference: Any) -> None:
+        """Raise the ValueError of a negative kernel code (bad input, degenerate wire)."""
         if code == ck.DEGENERATE_WIRE:
             raise ValueError(
                 f"a wire has zero length (exit point on its anchor) at position "
@@ -458,4 +478,18 @@ class DirectTensionController:
                 f"tension targets must be {m} finite numbers [N] and wire speeds finite, "
                 f"got {f!r}, wire speeds {np.asarray(state.wire_speeds).tolist()}"
             )
+        return self.publish()
+
+    def publish(self) -> WinchCommand:
+        """The command of the tick the kernel last ran (also after a compiled cycle)."""
         return self._buf.command(self.output)
+
+    @property
+    def targets(self) -> Array:
+        """(m,) the kernel's tension targets [N], layout order (a compiled cycle writes them)."""
+        return self._targets
+
+    @property
+    def winch_index(self) -> NDArray[np.int64]:
+        """(m,) the robot winch of each layout wire."""
+        return self._buf.winch_index

@@ -36,7 +36,21 @@ class FaultInjector:
         for f in self.pending:
             if f.kind in ("drone_link_loss", "tag_occlusion") and not hasattr(world, "drones"):
                 raise SimError(f"fault {f.kind} needs drones, and this world has none")
-        world.pre_step_hooks.append(self.tick)
+        world.pre_step_hooks.append(self)
+
+    def __call__(self, t: float) -> None:
+        self.tick(t)
+
+    def quiet_until(self, t: float) -> float:
+        """Until when [s] (exclusive) the injector does nothing at a step: the next
+        fault's start or an active fault's end (now while an anchor slides), so a
+        compiled control cycle may run the steps before it without this hook."""
+        horizon = self.pending[0].time if self.pending else math.inf
+        for end, fault, _ in self.active:
+            if fault.kind == "anchor_slip":
+                return t
+            horizon = min(horizon, end)
+        return horizon
 
     def tick(self, t: float) -> None:
         while self.pending and self.pending[0].time <= t + 1e-12:

@@ -84,6 +84,13 @@ class Integrator:
             self.contact_forces, self.contact_surfaces, self.surface_last, self.surface_flags,
         )  # fmt: skip
 
+    def kernel_arrays(self) -> tuple:
+        """The 25 world arrays :func:`sim.physics_kernel.physics_step` takes after
+        ``(h, kick, t)`` (repacked after a mass or contact-point change)."""
+        if self._args is None:
+            self._args = self._pack()
+        return self._args
+
     def step(self, h: float, t: float) -> int:
         """Advance the world's state by ``h`` [s] to time ``t``; returns the event bits
         of :func:`sim.physics_kernel.physics_step`."""

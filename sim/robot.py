@@ -24,19 +24,26 @@ state would on hardware).
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import numpy as np
 from numba import njit
 
 from cubix_mission.interfaces import RobotState, WinchCommand, WinchMode
+from cubix_mission.mission.cycle import DONE, NOT_SUPPORTED, PHYSICS_EVENT
 from cubix_mission.odometry import OdometryFilter
 from cubix_mission.odometry_kernels import BODY_SIZE, compute_body_from_camera, filter_params
 from cubix_mission.spatial import invert_transform
+from sim.control_cycle import control_cycle
+from sim.sensors import NOISE_PER_SAMPLE
 from sim.wires import SimError
 from sim.world import SimWorld
 
 __all__ = ["SimRobot"]
 
 _MODES = {int(mode) for mode in WinchMode}
+
 _MODE_MIN, _MODE_MAX = min(_MODES), max(_MODES)
 if len(_MODES) != _MODE_MAX - _MODE_MIN + 1:  # the compiled check needs a range
     raise RuntimeError(f"WinchMode values must be consecutive, got {sorted(_MODES)}")
@@ -63,7 +70,12 @@ class SimRobot:
         self.world = world
         self.num_winches = world.num_winches
         self._sample_number = 0  # the odometry delivery processed last
-        self._body = np.empty(BODY_SIZE)  # body state in the kernels' layout
+        self._body = np.zeros(BODY_SIZE)  # body state in the kernels' layout
+        # the last reading (read() and run_control_ticks() keep it here)
+        self._age = 0.0
+        self._lengths = np.zeros(self.num_winches)
+        self._rates = np.zeros(self.num_winches)
+        self._currents = np.zeros(self.num_winches)
         T_cb = world.robot.transform_camera_to_body
         self.filter = (
             OdometryFilter(T_cb, world.transform_odom_to_world) if filter_odometry else None
@@ -92,21 +104,101 @@ class SimRobot:
                 compute_body_from_camera(sample, self._mounting, body)
         if self.filter is not None:
             self.filter.estimate_into(now, body)
-        age = now - float(sample[0])
-        lengths, speeds = w.encoder_readings()
-        b = body.copy()  # one allocation; the state's vectors are views of it
+        self._age = now - float(sample[0])
+        self._lengths, self._rates = w.encoder_readings()
+        self._currents = w.current_sensor.measure(w.winches.currents)
+        return self._state(now)
+
+    def _state(self, now: float) -> RobotState:
+        """The :class:`RobotState` of the last reading (kept in this backend's arrays)."""
+        b = self._body.copy()  # one allocation; the state's vectors are views of it
         return RobotState(
             t=now,
             position_in_world=b[0:3],
             quat_xyzw=b[18:22],
             linear_velocity_in_world=b[12:15],
             angular_velocity_in_world=b[15:18],
-            wire_lengths=lengths,
-            wire_speeds=speeds,
-            winch_currents=w.current_sensor.measure(w.winches.currents),
-            odometry_ok=age <= w.odometry_config.timeout,
-            odometry_age=age,
+            wire_lengths=self._lengths.copy(),
+            wire_speeds=self._rates.copy(),
+            winch_currents=self._currents.copy(),
+            odometry_ok=self._age <= self.world.odometry_config.timeout,
+            odometry_age=self._age,
         )
+
+    def _quiet_steps(self, n: int) -> int:
+        """How many of the next ``n`` steps no pre-step hook acts at (a hook without
+        ``quiet_until`` may act at any step)."""
+        w = self.world
+        horizon = math.inf
+        for hook in w.pre_step_hooks:
+            quiet_until = getattr(hook, "quiet_until", None)
+            if quiet_until is None:
+                return 0
+            horizon = min(horizon, quiet_until(w._k * w.dt))
+        if horizon == math.inf:
+            return n
+        # the hook runs at step j with t = j dt and acts once t >= horizon - 1e-12
+        first_active = math.ceil((horizon - 1e-12) / w.dt - 1e-9)
+        return max(0, first_active - w._k)
+
+    def run_control_ticks(self, program: Any, n: int) -> tuple[int, int, int, RobotState | None]:
+        """Run up to ``n`` control ticks of ``program`` in one compiled call
+        (:func:`sim.control_cycle.control_cycle`; ``program`` is a
+        :class:`cubix_mission.mission.cycle.CycleProgram`).
+
+        Returns:
+            ``(ticks, code, kernel_code, state)``: the ticks completed (fewer than
+            ``n`` with ``DONE`` when a fault hook acts at the next step), the
+            :mod:`sim.control_cycle` stop code (``NOT_SUPPORTED``: nothing ran, the
+            world needs its Python step: a fault hook acting now, drones, substeps,
+            a falling payload), the controller kernel's code for ``NEEDS_PYTHON``, and the
+            state read after the last completed tick (None if none ran).
+        """
+        w = self.world
+        n = min(n, self._quiet_steps(n))
+        if (
+            n <= 0
+            or w._fleet is not None
+            or w.substeps != 1
+            or self.filter is None
+            or any(not box.resting for box in w.payloads.values())
+        ):
+            return 0, NOT_SUPPORTED, 0, None
+        w._apply_model_scale()
+        odometry, current = w.odometry, w.current_sensor
+        odometry.noise.reserve(NOISE_PER_SAMPLE * (n // w._odometry_every + 1))
+        current.block.reserve(self.num_winches * n)
+        measured = np.array([self._age, float(self._sample_number)])
+        first_kick = np.array([w._first_kick])
+        enabled = np.array([odometry.enabled])
+        program.monitor[2] = w.odometry_config.timeout
+        phys = w._integrator.kernel_arrays()
+        odo = (
+            odometry.params, odometry.state, odometry.noise.values, odometry.noise.cursor,
+            odometry.queue_times, odometry.queue_samples, odometry.queue_index,
+            odometry.latest_array, enabled,
+        )  # fmt: skip
+        f = self.filter
+        done, code, kernel_code = 0, DONE, 0
+        while done < n:
+            ticks, code, kernel_code = control_cycle(
+                n - done, program.mode, w._k, w.dt, w._odometry_every, program.pose,
+                program.tension, program.winch_index, program.reference, program.trajectory,
+                program.use_trajectory, program.ramps, program.monitor, phys, w._L0_previous,
+                first_kick, odo, (f.state, f.params), self._body, measured,
+                w.encoders.resolution, self._lengths, self._rates, current.noise,
+                current.block.values, current.block.cursor, self._currents,
+            )  # fmt: skip
+            w._k += ticks
+            w._now = w._k * w.dt
+            done += ticks
+            if code != PHYSICS_EVENT:
+                break
+            w._record_events(kernel_code, w._now)
+        w._first_kick = bool(first_kick[0])
+        self._age = float(measured[0])
+        self._sample_number = int(measured[1])
+        return done, code, kernel_code, (self._state(w._now) if done else None)
 
     def command(self, cmd: WinchCommand) -> None:
         """Apply a winch command from the next physics step; it holds until replaced.

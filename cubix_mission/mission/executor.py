@@ -28,12 +28,20 @@ from typing import Any
 from cubix_mission.errors import CubixError
 from cubix_mission.interfaces import Clock, RobotBackend, WinchCommand
 from cubix_mission.mission import drone_steps  # noqa: F401 - registers the drone step kinds
-from cubix_mission.mission.context import Fault, RunContext, Site
+from cubix_mission.mission.context import ControlMode, Fault, RunContext, Site
+from cubix_mission.mission.cycle import (
+    MODES,
+    NEEDS_PYTHON,
+    NOT_SUPPORTED,
+    build_cycle_program,
+    finish_cycle,
+)
 from cubix_mission.mission.drones import DroneRuntime, create_drone_links
 from cubix_mission.mission.model import Mission, OnFailure, StepSpec
 from cubix_mission.mission.monitors import SafetyLimits, SafetyMonitors
 from cubix_mission.mission.steps import Step, StepFailure, StepStatus, build_step
 from cubix_mission.mission.telemetry import Telemetry
+from cubix_mission.tension import STATUS_FAILED
 
 __all__ = ["MISSION_RATE_HZ", "RunOutcome", "RunResult", "SafetyLimits", "Executor"]
 
@@ -93,6 +101,7 @@ class Executor:
         telemetry: Telemetry | None = None,
         limits: SafetyLimits | None = None,
         drones: dict | None = None,
+        compiled_cycles: bool = True,
     ) -> None:
         self.mission = mission
         self.ctx = RunContext(mission, backend, clock, site)
@@ -105,6 +114,10 @@ class Executor:
         self.telemetry = telemetry
         self.limits = limits or SafetyLimits()
         self.monitors = SafetyMonitors(self.ctx, self.limits)
+        #: the backend's compiled control cycle, if it has one and it is wanted
+        self._run_compiled = (
+            getattr(backend, "run_control_ticks", None) if compiled_cycles else None
+        )
         self.dt = 1.0 / mission.control.rate_hz
         #: control ticks per mission tick (see the module docstring)
         self.cycle_ticks = control_ticks_per_cycle(
@@ -138,7 +151,7 @@ class Executor:
         wall0 = time.perf_counter()
         t0 = ctx.clock.now()
         ctx.state = ctx.backend.read()
-        self._next_tick = t0
+        self._t0, self._ticks, self._next_tick = t0, 0, t0
         records: list[dict[str, Any]] = []
         outcome, message = RunOutcome.SUCCEEDED, "all steps succeeded"
         steps = self.mission.steps
@@ -302,31 +315,80 @@ class Executor:
 
     def _control_cycle(self, n: int) -> Fault | None:
         """``n`` control ticks; returns the first fault a per-tick monitor raised (the
-        robot is braked from that tick on)."""
-        fault = None
-        for _ in range(n):
+        robot is braked from that tick on). A backend that runs cycles compiled
+        (``run_control_ticks``) runs as many of them as it can; the Python ticks
+        run the rest, with the same results."""
+        done, fault = 0, None
+        if self._run_compiled is not None:
+            done, fault = self._compiled_ticks(n)
+        for _ in range(n - done):
             f = self._control_tick()
             fault = fault or f
         return fault
 
+    def _compiled_ticks(self, n: int) -> tuple[int, Fault | None]:
+        ctx = self.ctx
+        program = build_cycle_program(ctx, self.monitors)
+        if program is None:
+            return 0, None
+        c0 = time.perf_counter()
+        ticks, code, kernel_code, state = self._run_compiled(program, n)
+        if code == NOT_SUPPORTED:
+            return 0, None
+        per_tick = (time.perf_counter() - c0) / max(1, ticks + (code == NEEDS_PYTHON))
+        if ticks:
+            ctx.state = state
+            self._advance_ticks(ticks)
+        t_last = ctx.clock.now() - (0.0 if code == NEEDS_PYTHON else self.dt)
+        finish_cycle(ctx, self.monitors, program, t_last, per_tick)
+        ctx.last_control_us = per_tick * 1e6
+        self._timing.extend([ctx.last_control_us] * ticks)
+        if code != NEEDS_PYTHON:
+            return ticks, None
+        # the controller ran for the next tick; Python finishes it (OSQP fallback, a
+        # refused input, or the unrealisable-wrench fault)
+        if program.mode == MODES[ControlMode.POSE]:
+            controller = ctx.pose_controller
+            if kernel_code < 0:
+                controller.raise_for(kernel_code, ctx.state, ctx.reference)
+            if kernel_code == STATUS_FAILED:
+                controller.fall_back_to_osqp()
+            cmd = controller.publish(per_tick)
+            ctx.last_command = cmd
+        else:
+            cmd = ctx.command(ctx.state)  # raises the controller's error
+        self._timing.append(ctx.last_control_us)
+        return ticks + 1, self._apply_command(cmd)
+
     def _control_tick(self) -> Fault | None:
         ctx = self.ctx
-        state = ctx.state
         ctx.advance_references(ctx.clock.now())
         c0 = time.perf_counter()
-        cmd = ctx.command(state)
+        cmd = ctx.command(ctx.state)
         ctx.last_control_us = (time.perf_counter() - c0) * 1e6
         self._timing.append(ctx.last_control_us)
+        return self._apply_command(cmd)
+
+    def _apply_command(self, cmd: WinchCommand) -> Fault | None:
+        """The per-tick monitors on ``cmd``, then send it (the hold command after a
+        fault), advance to the next tick and read the backend."""
+        ctx = self.ctx
         fault = self.monitors.fast(cmd)
         if fault is not None:
             ctx.brake()
             cmd = WinchCommand.hold(ctx.robot.num_winches)
             ctx.last_command = cmd
         ctx.backend.command(cmd)
-        self._next_tick += self.dt
+        self._advance_ticks(1)
         ctx.clock.sleep_until(self._next_tick)
         ctx.state = ctx.backend.read()
         return fault
+
+    def _advance_ticks(self, ticks: int) -> None:
+        """Count control ticks; the next one is at ``t0 + count dt`` (no accumulated
+        rounding, so compiled and Python ticks agree on every tick's time)."""
+        self._ticks += ticks
+        self._next_tick = self._t0 + self._ticks * self.dt
 
     def _hold_for(self, duration: float) -> None:
         end = self.ctx.clock.now() + duration

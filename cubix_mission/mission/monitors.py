@@ -62,7 +62,7 @@ class SafetyMonitors:
     def __init__(self, ctx: RunContext, limits: SafetyLimits) -> None:
         self.ctx = ctx
         self.limits = limits
-        self._residual_since: float | None = None
+        self.residual_since: float | None = None
         self._since: dict[str, float] = {}
         self._short_flags = np.zeros(ctx.robot.num_winches, dtype=bool)
 
@@ -83,10 +83,10 @@ class SafetyMonitors:
         if ctx.mode is ControlMode.POSE and out is not None and out.tension is not None:
             sol = out.tension
             if sol.status is not TensionStatus.OPTIMAL and sol.residual_force > lim.residual_force:
-                if self._residual_since is None:
-                    self._residual_since = now
-                elif now - self._residual_since > lim.residual_time:
-                    self._residual_since = None
+                if self.residual_since is None:
+                    self.residual_since = now
+                elif now - self.residual_since > lim.residual_time:
+                    self.residual_since = None
                     high = [ctx.layout.names[i] for i in np.nonzero(sol.saturated_high)[0]]
                     return ctx.fault(
                         "wrench_unreachable",
@@ -96,7 +96,7 @@ class SafetyMonitors:
                         residual=sol.residual.tolist(),
                     )
             else:
-                self._residual_since = None
+                self.residual_since = None
         return None
 
     def slow(self, cmd: WinchCommand | None) -> Fault | None:
