@@ -134,7 +134,7 @@ def _construct(node: yaml.Node, path: tuple, lines: dict, depth: int, loader) ->
                 raise yaml.MarkedYAMLError(
                     None, None, "mapping keys must be plain scalars", key_node.start_mark
                 )
-            key = _scalar(key_node, loader)
+            key = _scalar(key_node, loader, path)
             if not isinstance(key, str):
                 key = str(key)
             if key in out:
@@ -148,20 +148,31 @@ def _construct(node: yaml.Node, path: tuple, lines: dict, depth: int, loader) ->
             _construct(item, (*path, i), lines, depth + 1, loader)
             for i, item in enumerate(node.value)
         ]
-    return _scalar(node, loader)
+    return _scalar(node, loader, path)
 
 
-def _scalar(node: yaml.Node, loader) -> Any:
+class _ValueError(Exception):
+    """A scalar the YAML constructor cannot build, with its field path and line."""
+
+    def __init__(self, path: tuple, line: int, message: str) -> None:
+        super().__init__(message)
+        self.path, self.line, self.message = path, line, message
+
+
+def _scalar(node: yaml.Node, loader, path: tuple) -> Any:
     """A scalar's value; a value the constructor cannot build (an integer of more
-    than 4300 digits, a date like 2024-13-45) is a YAML error at its line."""
+    than 4300 digits, a date like 2024-13-45) is reported at its line and field."""
     try:
         return loader.construct_object(node, deep=True)
     except (ValueError, OverflowError) as e:
         text = str(getattr(node, "value", ""))
         shown = text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
-        raise yaml.MarkedYAMLError(
-            None, None, f"cannot read the value {shown!r}: {e}", node.start_mark
-        ) from e
+        why = (
+            f"an integer of {len(text)} digits is too long to read (no field takes one)"
+            if "integer string conversion" in str(e)
+            else str(e)
+        )
+        raise _ValueError(path, node.start_mark.line + 1, f"cannot read {shown!r}: {why}") from e
 
 
 _FILE_KINDS = (
@@ -246,6 +257,8 @@ def load_yaml(
         raise exc_type(f"{name}{line}: YAML error: {e.problem or e.context}") from e
     except yaml.YAMLError as e:
         raise exc_type(f"{name}: YAML error: {e}") from e
+    except _ValueError as e:
+        raise exc_type(f"{name}:{e.line}: {format_path(e.path) or '<document>'}: {e}") from e
     except RecursionError as e:
         raise exc_type(f"{name}: YAML nesting too deep") from e
     return YamlDocument(data=data, lines=lines, file=name, text=text)
@@ -355,7 +368,8 @@ class Reader:
         (``(lo, hi]`` with ``lo_open``); an unstated bound is +-:data:`MAX_MAGNITUDE`."""
         u = f" {unit}" if unit else ""
         if isinstance(value, bool) or not isinstance(value, int | float):
-            self.error(f"expected a number{u}, got {_kind(value)} {_show(value)}", key)
+            got = f"{_kind(value)} {_show(value)}{_hint(value)}"
+            self.error(f"expected a number{u}, got {got}", key)
             return None
         if integer and not isinstance(value, int):
             self.error(f"expected a whole number, got {_show(value)}", key)
@@ -404,7 +418,7 @@ class Reader:
                 or not isinstance(v, int | float)
                 or (isinstance(v, float) and not math.isfinite(v))
             ):
-                self.error(f"expected {size} finite numbers{u}, got {_show(value)}", key)
+                self.error(f"expected {size} finite numbers{u}, got {_show(value)}{_hint(v)}", key)
                 return None
             if not -limit <= v <= limit:
                 self.error(
@@ -478,11 +492,26 @@ NAME_CHARACTERS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXY
 def _show(value: Any) -> str:
     """``repr`` of a value for a message, shortened (a 400-digit integer, a long string)."""
     if isinstance(value, int) and not isinstance(value, bool) and value.bit_length() > 128:
+        if value.bit_length() < 14000:  # str() refuses beyond 4300 digits
+            return f"an integer of {len(str(abs(value)))} digits"
         return f"an integer of about {int(value.bit_length() * 0.30103) + 1} digits"
     if isinstance(value, float) and value.is_integer() and abs(value) >= 1e6:
         return f"{value:g}"
     text = repr(value)
     return text if len(text) <= 80 else f"{text[:60]}... ({len(text)} characters)"
+
+
+def _hint(value: Any) -> str:
+    """Why a number-like string is a string: YAML 1.1 reads ``1e308`` as text."""
+    if not isinstance(value, str):
+        return ""
+    try:
+        number = float(value)
+    except ValueError:
+        return ""
+    if "e" not in value.lower():
+        return ""
+    return f" (YAML reads an exponent without a '.' and a sign as text: write {number:.1e})"
 
 
 def _kind(value: Any) -> str:
