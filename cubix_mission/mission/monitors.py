@@ -200,33 +200,37 @@ class SafetyMonitors:
         drum reeled in wire the anchor no longer holds (broken wire, slipped anchor)."""
         ctx = self.ctx
         lim = self.limits
-        R = state.rotation
-        p = state.position_in_world
-        for name in ctx.taut:
-            wire = ctx.attached.get(name)
-            if wire is None:
-                continue
-            exit_w = R @ ctx.robot.exit_points_in_body[wire.winch] + p
-            geometric = float(np.linalg.norm(wire.anchor_position - exit_w))
-            # a deployed wire: the part wound round the pillar is not free wire
-            encoder = float(state.wire_lengths[wire.winch]) - ctx.length_offsets.get(name, 0.0)
-            tol = lim.length_tolerance + lim.length_tolerance_rel * geometric
-            if encoder > geometric + tol:
-                return ctx.fault(
-                    "wire_slack",
-                    name,
-                    f"wire {name} is slack: {encoder:.3f} m paid out for {geometric:.3f} m "
-                    "to its anchor",
-                    encoder_length=encoder,
-                    geometric_length=geometric,
-                )
-            if encoder < geometric - tol:
-                return ctx.fault(
-                    "anchor_lost",
-                    name,
-                    f"wire {name} reeled in to {encoder:.3f} m but its anchor is {geometric:.3f} m "
-                    "away: the wire broke or its anchor slipped",
-                    encoder_length=encoder,
-                    geometric_length=geometric,
-                )
-        return None
+        taut = (n for n in ctx.taut if n in ctx.attached)
+        names = sorted(taut, key=lambda n: ctx.attached[n].winch)
+        if not names:
+            return None
+        winches = [ctx.attached[n].winch for n in names]
+        anchors = np.array([ctx.attached[n].anchor_position for n in names])
+        exits = ctx.robot.exit_points_in_body[winches] @ state.rotation.T + state.position_in_world
+        geometric = np.linalg.norm(anchors - exits, axis=1)
+        # a deployed wire: the part wound round the pillar is not free wire
+        offsets = np.array([ctx.length_offsets.get(n, 0.0) for n in names])
+        encoder = state.wire_lengths[winches] - offsets
+        tol = lim.length_tolerance + lim.length_tolerance_rel * geometric
+        slack, short = encoder > geometric + tol, encoder < geometric - tol
+        bad = np.flatnonzero(slack | short)
+        if bad.size == 0:
+            return None
+        i = int(bad[0])
+        name, enc, geo = names[i], float(encoder[i]), float(geometric[i])
+        if slack[i]:
+            return ctx.fault(
+                "wire_slack",
+                name,
+                f"wire {name} is slack: {enc:.3f} m paid out for {geo:.3f} m to its anchor",
+                encoder_length=enc,
+                geometric_length=geo,
+            )
+        return ctx.fault(
+            "anchor_lost",
+            name,
+            f"wire {name} reeled in to {enc:.3f} m but its anchor is {geo:.3f} m "
+            "away: the wire broke or its anchor slipped",
+            encoder_length=enc,
+            geometric_length=geo,
+        )

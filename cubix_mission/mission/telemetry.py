@@ -33,6 +33,8 @@ _MODE_NAMES = {int(m): m.name.lower() for m in WinchMode}
 
 
 def _l(x: Any) -> list:
+    if type(x) is np.ndarray and x.dtype == np.float64:
+        return x.tolist()
     return np.asarray(x, dtype=float).tolist()
 
 
@@ -154,7 +156,6 @@ class Telemetry:
     def _control(self, ctx: RunContext, cmd: WinchCommand, t: float) -> None:
         w = self.logger.write
         s = ctx.state
-        R = s.rotation
         w(
             "/cubix/state",
             t,
@@ -162,7 +163,7 @@ class Telemetry:
                 "t": t,
                 "position": _l(s.position_in_world),
                 "quat_xyzw": _l(s.quat_xyzw),
-                "rpy": _l(rpy_from_matrix(R)),
+                "rpy": _l(rpy_from_matrix(s.rotation)),
                 "linear_velocity": _l(s.linear_velocity_in_world),
                 "angular_velocity": _l(s.angular_velocity_in_world),
                 "wire_lengths": _l(s.wire_lengths),
