@@ -23,20 +23,17 @@ import os
 import re
 import threading
 import time
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from cubix_mission import __version__
 from cubix_mission.errors import LogError
+from cubix_mission.log_reader import ChannelInfo, LogReader
 from cubix_mission.schemas import TopicDefinition, schema_problem, topic_definition
 from cubix_mission.schemas.encoding import (
     LOG_FORMAT_VERSION,
@@ -44,7 +41,6 @@ from cubix_mission.schemas.encoding import (
     encode_message,
     encode_metadata,
     log_time_ns,
-    metadata_from_records,
     run_metadata,
 )
 
@@ -53,13 +49,13 @@ __all__ = [
     "METADATA_NAME",
     "RunLogger",
     "LogReader",
+    "ChannelInfo",
     "Decimator",
     "default_log_path",
     "run_metadata",
     "encode_message",
 ]
 
-_MAGIC = b"\x89MCAP0\r\n"
 _COMPRESSION = {c.name.lower(): c for c in CompressionType}
 
 
@@ -289,192 +285,3 @@ class RunLogger:
         problem = schema_problem(definition, json.loads(encode_message(message)))
         if problem is not None:
             raise LogError(f"{topic} at t={t}: {problem}")
-
-
-# -- reading -----------------------------------------------------------------------------------
-
-
-@dataclass
-class _Index:
-    """What :class:`LogReader` learns when it opens a file."""
-
-    metadata: dict[str, Any]
-    topics: dict[str, int]  # topic -> message count
-    truncated: bool
-    last_time: float | None
-    recovery_note: str = ""
-    # Only for files without a usable summary: (log_time, topic, data), in log-time order.
-    recovered: list[tuple[int, str, bytes]] = field(default_factory=list)
-
-
-def _read_indexed(path: Path, f: Any) -> _Index | None:
-    """Index of a complete file through its summary, or None if it has none."""
-    f.seek(-len(_MAGIC), os.SEEK_END)
-    if f.read(len(_MAGIC)) != _MAGIC:
-        return None
-    try:
-        reader = SeekingReader(f)
-        summary = reader.get_summary()
-        if summary is None or summary.statistics is None:
-            return None
-        records = list(reader.iter_metadata())
-        library = reader.get_header().library
-    except Exception:  # a torn footer fails in many ways; fall back to the stream reader
-        return None
-    stats = summary.statistics
-    topics: dict[str, int] = {}
-    for channel in summary.channels.values():
-        count = stats.channel_message_counts.get(channel.id, 0)
-        topics[channel.topic] = topics.get(channel.topic, 0) + count
-    last = stats.message_end_time * 1e-9 if stats.message_count else None
-    meta = metadata_from_records(path, records, library)
-    return _Index(meta, topics, truncated=False, last_time=last)
-
-
-def _read_stream(path: Path, f: Any) -> _Index:
-    """Recover everything readable, record by record, from a file without summary."""
-    f.seek(0)
-    channels: dict[int, Channel] = {}
-    records: list[Metadata] = []
-    messages: list[tuple[int, str, bytes]] = []
-    library, note, complete = "", "", False
-
-    def take(record: Any) -> None:
-        if isinstance(record, Channel):
-            channels[record.id] = record
-        elif isinstance(record, Message) and record.channel_id in channels:
-            messages.append((record.log_time, channels[record.channel_id].topic, record.data))
-
-    try:
-        for record in StreamReader(f, emit_chunks=True).records:
-            if isinstance(record, Chunk):
-                for inner in breakup_chunk(record, validate_crc=True):
-                    take(inner)
-            elif isinstance(record, Header):
-                library = record.library
-            elif isinstance(record, Metadata):
-                records.append(record)
-            elif isinstance(record, Footer):
-                complete = True
-            else:
-                take(record)
-    except Exception as e:  # the torn tail of a killed run fails in any decoder
-        note = f"stopped at an unreadable record: {type(e).__name__} {e}".strip()
-    meta = metadata_from_records(path, records, library, complete)
-    messages.sort(key=lambda m: m[0])
-    topics: dict[str, int] = {c.topic: 0 for c in channels.values()}
-    for _, topic, _ in messages:
-        topics[topic] += 1
-    last = messages[-1][0] * 1e-9 if messages else None
-    return _Index(meta, topics, not complete, last, note, messages)
-
-
-class LogReader:
-    """Reads a run log written by :class:`RunLogger`, also after a crash.
-
-    The file is opened on first use (or by :meth:`open`); every method may raise
-    :class:`~cubix_mission.errors.LogError` for a missing file, a file that is
-    not MCAP, an MCAP file of another tool, or a newer log format.
-
-    Attributes:
-        path: the log file.
-    """
-
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self._index: _Index | None = None
-
-    def open(self) -> LogReader:
-        """Check the file and read its metadata and index (done once)."""
-        if self._index is not None:
-            return self
-        if not self.path.is_file():
-            what = "is a directory, not a log file" if self.path.is_dir() else "not found"
-            raise LogError(f"log file {self.path} {what}")
-        try:
-            with open(self.path, "rb") as f:
-                head = f.read(len(_MAGIC))
-                if head != _MAGIC:
-                    raise LogError(
-                        f"{self.path} is not an MCAP file (starts with {head!r}, expected the "
-                        "MCAP magic); run logs are the .mcap files written by cubix-mission run"
-                    )
-                self._index = _read_indexed(self.path, f) or _read_stream(self.path, f)
-        except OSError as e:
-            raise LogError(f"cannot read log {self.path}: {e}") from e
-        return self
-
-    @property
-    def _idx(self) -> _Index:
-        return self.open()._index  # type: ignore[return-value]
-
-    @property
-    def truncated(self) -> bool:
-        """True if the file has no footer (the run was killed); its messages were recovered."""
-        return self._idx.truncated
-
-    @property
-    def last_time(self) -> float | None:
-        """Run time of the last readable message [s], None if there is none."""
-        return self._idx.last_time
-
-    @property
-    def recovery_note(self) -> str:
-        """Why the recovery of a truncated file stopped where it did (empty if complete)."""
-        return self._idx.recovery_note
-
-    def metadata(self) -> dict[str, Any]:
-        """The run metadata with nested values decoded (see :func:`run_metadata`)."""
-        return dict(self._idx.metadata)
-
-    def topics(self) -> list[str]:
-        """Topic names in the file, sorted."""
-        return sorted(self._idx.topics)
-
-    def message_counts(self) -> dict[str, int]:
-        """Number of (readable) messages per topic."""
-        return dict(self._idx.topics)
-
-    def messages(self, topics: Iterable[str] | None = None) -> Iterator[tuple[str, float, dict]]:
-        """Messages as ``(topic, t, message)`` in log-time order (file order for ties).
-
-        Args:
-            topics: only these topics (default: all).
-        """
-        idx = self._idx
-        wanted = None if topics is None else set([topics] if isinstance(topics, str) else topics)
-        if idx.truncated or idx.recovered:
-            for ns, topic, data in idx.recovered:
-                if wanted is None or topic in wanted:
-                    yield topic, ns * 1e-9, self._decode(topic, ns, data)
-            return
-        with open(self.path, "rb") as f:
-            reader = SeekingReader(f)
-            for _, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
-                ns = message.log_time
-                yield channel.topic, ns * 1e-9, self._decode(channel.topic, ns, message.data)
-
-    def read_topic(self, topic: str) -> list[tuple[float, dict]]:
-        """All messages of one topic as ``(t, message)``.
-
-        A project topic that the run did not write gives an empty list.
-
-        Raises:
-            LogError: the topic is neither in the file nor a project topic (a typo).
-        """
-        if topic not in self._idx.topics:
-            if topic_definition(topic) is not None:
-                return []
-            raise LogError(
-                f"topic {topic!r} is not in {self.path} and is not a project topic "
-                f"(topics in the file: {', '.join(self.topics()) or 'none'})"
-            )
-        return [(t, m) for _, t, m in self.messages([topic])]
-
-    def _decode(self, topic: str, ns: int, data: bytes) -> dict:
-        try:
-            return json.loads(data)
-        except ValueError as e:
-            raise LogError(
-                f"{self.path}: message on {topic} at t={ns * 1e-9:.9f} s is not valid JSON: {e}"
-            ) from e

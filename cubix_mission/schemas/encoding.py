@@ -32,6 +32,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 from cubix_mission import __version__
 from cubix_mission.errors import LogError
+from cubix_mission.schemas.validation import loads_json
 
 __all__ = [
     "LOG_FORMAT_VERSION",
@@ -171,12 +172,24 @@ def encode_metadata(metadata: Mapping[str, Any]) -> dict[str, str]:
 
 
 def decode_metadata(raw: Mapping[str, str], path: Path) -> dict[str, Any]:
-    try:
-        json_keys = set(json.loads(raw["json_keys"]))
-        out = {k: json.loads(v) if k in json_keys else v for k, v in raw.items()}
-    except (KeyError, ValueError) as e:
-        raise LogError(f"{path}: malformed {METADATA_NAME!r} metadata record ({e})") from e
-    del out["json_keys"]
+    """The metadata dict of a raw MCAP metadata record (JSON values decoded, depth-limited).
+
+    Raises:
+        LogError: a malformed record (no or bad ``json_keys``, a value that is not
+            JSON or nested too deeply) or a newer log format.
+    """
+    where = f"{path}: {METADATA_NAME!r} metadata record"
+    if "json_keys" not in raw:
+        raise LogError(f"{where} is malformed: it has no json_keys entry")
+    json_keys = loads_json(raw["json_keys"], f"{where}, key json_keys,")
+    if not isinstance(json_keys, list) or not all(isinstance(k, str) for k in json_keys):
+        raise LogError(f"{where} is malformed: json_keys is not a list of strings")
+    json_keys = set(json_keys)
+    out = {
+        k: loads_json(v, f"{where}, key {k!r},") if k in json_keys else v
+        for k, v in raw.items()
+        if k != "json_keys"
+    }
     version = out.get("log_format_version")
     if not isinstance(version, int):
         raise LogError(f"{path}: metadata has no integer log_format_version (got {version!r})")
