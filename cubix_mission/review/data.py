@@ -19,6 +19,7 @@ import yaml
 
 from cubix_mission.errors import LogError
 from cubix_mission.log import LogReader
+from cubix_mission.review.validate import Validation, read_valid, validate_metadata
 from cubix_mission.schemas import DRONE_TOPIC_PATTERN
 from cubix_mission.spatial import matrix_from_quat_xyzw, rpy_from_matrix
 
@@ -80,6 +81,8 @@ class RunData:
         state, reference, tension, wrench, truth: the robot topics as :class:`Series`.
         steps: ``(t, message)`` of ``/mission/step``; faults: of ``/mission/fault``.
         drones: drone name -> :class:`DroneData`.
+        validation: what broke the log's schemas (those messages are left out).
+        mission: the mission text parsed as YAML, None if it is not a YAML mapping.
     """
 
     path: Path
@@ -95,6 +98,8 @@ class RunData:
     faults: list[tuple[float, dict]]
     drones: dict[str, DroneData]
     control_step_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    validation: Validation = field(default_factory=Validation)
+    mission: dict[str, Any] | None = None
 
 
 _TOPICS = frozenset(
@@ -149,7 +154,7 @@ def _series(
         try:
             for name, get in extract.items():
                 columns[name].append(get(message))
-        except (KeyError, TypeError, IndexError) as e:
+        except (KeyError, TypeError, IndexError, ValueError) as e:
             raise LogError(
                 f"{reader.path}: {topic} message at t={t:.3f} s does not match its schema "
                 f"({type(e).__name__}: {e}); the log is damaged or from an incompatible writer"
@@ -159,13 +164,27 @@ def _series(
     return Series(np.asarray(times, dtype=float), fields)
 
 
-def _wire_winch(mission_text: str) -> dict[str, int]:
-    """Wire name -> winch index from the mission file text (``wires[].name``, ``winch``)."""
+#: Longest mission text the review parses [characters] (mission files are limited to 2 MB).
+MAX_MISSION_TEXT = 2_000_000
+
+
+def mission_document(mission_text: str) -> dict[str, Any] | None:
+    """The mission text as a YAML mapping, None if it is too long, not YAML or not a mapping."""
+    if len(mission_text) > MAX_MISSION_TEXT:
+        return None
     try:
         doc = yaml.safe_load(mission_text)
-        wires = doc.get("wires") or []
+    except Exception:  # any YAML error, also deep nesting: the review does without it
+        return None
+    return doc if isinstance(doc, dict) else None
+
+
+def _wire_winch(mission: dict[str, Any] | None) -> dict[str, int]:
+    """Wire name -> winch index from the mission (``wires[].name``, ``winch``)."""
+    try:
+        wires = (mission or {}).get("wires") or []
         return {str(w.get("name", f"w{int(w['winch'])}")): int(w["winch"]) for w in wires}
-    except Exception:  # an unreadable mission text only costs the true-tension columns
+    except Exception:  # an unusable wire list only costs the true-tension columns
         return {}
 
 
@@ -213,18 +232,21 @@ def _drones(reader: LogReader, messages: dict[str, list]) -> dict[str, DroneData
 
 
 def load_run(path: str | Path) -> RunData:
-    """Open a log and read the topics the review uses.
+    """Open a log, read the topics the review uses and validate them.
+
+    Messages that break the log's schemas (and metadata keys that break the
+    metadata schema) are left out and recorded in ``RunData.validation``; the
+    caller decides whether an invalid log is reviewed (``--lenient``).
 
     Raises:
         LogError: missing file, not MCAP, another tool's MCAP, a newer log format,
-            or a message that does not match its topic's schema.
+            or a record that cannot be read at all.
     """
     reader = LogReader(path).open()
-    meta = reader.metadata()
+    validation = Validation()
+    meta = validate_metadata(reader.metadata(), validation)
     wanted = [t for t in reader.topics() if t in _TOPICS or _is_drone_topic(t)]
-    messages: dict[str, list] = {t: [] for t in wanted}
-    for topic, t, message in reader.messages(wanted):  # one pass over the file
-        messages[topic].append((t, message))
+    messages = read_valid(reader, wanted, validation)  # one pass over the file
     state = _series(
         reader,
         messages,
@@ -300,12 +322,15 @@ def load_run(path: str | Path) -> RunData:
         ],
         dtype=float,
     )
+    mission = mission_document(str(meta.get("mission_text", "")))
     return RunData(
+        validation=validation,
+        mission=mission,
         control_step_us=control_us,
         path=Path(path),
         reader=reader,
         metadata=meta,
-        wire_winch=_wire_winch(str(meta.get("mission_text", ""))),
+        wire_winch=_wire_winch(mission),
         state=state,
         reference=reference,
         tension=tension,

@@ -36,8 +36,8 @@ def pillars_of(environment: dict) -> dict[str, dict[str, Any]]:
         out[str(p["name"])] = {
             "center": np.asarray(p["position"], dtype=float)[:2],
             "size": np.asarray(p["size"], dtype=float)[:2],
-            "z_bottom": float(p["z_bottom"]),
-            "z_top": float(p["z_top"]),
+            "z_bottom": np.nan if p["z_bottom"] is None else float(p["z_bottom"]),
+            "z_top": np.nan if p["z_top"] is None else float(p["z_top"]),
         }
     return out
 

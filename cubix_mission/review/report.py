@@ -1,12 +1,14 @@
-"""``cubix-mission review RUN.mcap [--plots DIR] [--json]``: the terminal report and the CLI.
+"""``cubix-mission review RUN.mcap [--plots DIR] [--json] [--lenient]``: report and CLI.
 
 The text report is printed from the same document as ``--json``
 (:func:`~cubix_mission.review.summary.summarize`), in friendlier units (mm,
 degrees); the JSON document is SI. With ``--json`` standard output holds the
 JSON document only; notes (truncation, figures written) go to standard error.
 
-Exit codes: 0 reviewed (whatever the run's outcome), 2 bad input (missing file,
-not MCAP, another tool's log, a newer log format, a damaged message, bad options).
+Exit codes: 0 reviewed (whatever the run's outcome; with ``--lenient`` also an
+invalid log, of which the messages that validate are reviewed), 2 bad input
+(missing file, not MCAP, another tool's log, a newer log format, an unreadable
+record, bad options, or a log that breaks its schemas, reviewed without ``--lenient``).
 """
 
 from __future__ import annotations
@@ -156,6 +158,23 @@ def _wrench(doc: dict, out: list[str]) -> None:
         )
 
 
+def _problems(doc: dict, out: list[str]) -> None:
+    v = doc.get("validation")
+    if not v or v["valid"]:
+        return
+    skipped = sum(v["skipped_messages"].values())
+    listed = len(v["problems"])
+    more = f", the first {listed} listed" if listed < v["problem_count"] else ""
+    verdict = "INVALID" if doc["outcome"] == "invalid" else "INVALID, reviewed with --lenient"
+    out.append(
+        f"log {verdict}: {v['problem_count']} problem(s){more}; "
+        f"{skipped} message(s) left out of the review"
+    )
+    for p in v["problems"]:
+        when = "" if p["t"] is None else f" at t={p['t']:.6f} s"
+        out.append(f"  {p['topic']}{when}, field {p['field']}: {p['message']}")
+
+
 def format_text(doc: dict[str, Any]) -> str:
     """The terminal summary of a review document."""
     log, mission = doc["log"], doc["mission"]
@@ -165,11 +184,14 @@ def format_text(doc: dict[str, Any]) -> str:
     if log["truncated"]:
         note = f" ({log['recovery_note']})" if log["recovery_note"] else ""
         out.append(
-            f"log {log['path']}: TRUNCATED - no footer; recovered {span}, "
+            f"log {log['path']}: TRUNCATED - no whole footer; recovered {span}, "
             f"up to t={last or 0.0:.3f} s{note}"
         )
     else:
         out.append(f"log {log['path']}: complete, {span}")
+    _problems(doc, out)
+    if doc["outcome"] == "invalid":
+        return "\n".join(out)
     out.append(
         f"mission file {mission['file']}, backend {mission['backend']}, seed {mission['seed']}, "
         f"cubix-mission {mission['software_version']}, started {mission['start_wall_time']}"
@@ -242,6 +264,11 @@ def add_review_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures into DIR")
     p.add_argument("--json", action="store_true", help="print the JSON document only")
     p.add_argument(
+        "--lenient",
+        action="store_true",
+        help="review an invalid log: leave out what breaks its schemas and list it (exit 0)",
+    )
+    p.add_argument(
         "--residual-force",
         type=float,
         default=2.0,
@@ -274,39 +301,57 @@ def add_review_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_review(args: argparse.Namespace) -> int:
     """Run ``review`` with parsed arguments; returns the exit code."""
-    from cubix_mission.review.data import load_run
-    from cubix_mission.review.summary import ReviewSettings, summarize
-
     try:
-        settings = ReviewSettings(
-            residual_force=args.residual_force,
-            residual_torque=args.residual_torque,
-            merge_gap=args.merge_gap,
-            tag_gap=args.tag_gap,
-        )
-        run = load_run(args.log)
-        doc = summarize(run, settings)
-        written = []
-        if args.plots is not None:
-            from cubix_mission.review.figures import write_figures
-
-            try:
-                written = write_figures(run, doc, args.plots)
-            except OSError as e:
-                raise CubixError(f"cannot write figures into {args.plots}: {e}") from e
+        return _review(args)
     except CubixError as e:
         print(f"error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    except Exception as e:  # a bug the hostile-log tests did not find: no traceback either
+        print(
+            f"error: internal error while reviewing {args.log} ({type(e).__name__}: {e}); "
+            "please report it with the log",
+            file=sys.stderr,
+        )
+    return EXIT_BAD_INPUT
+
+
+def _review(args: argparse.Namespace) -> int:
+    from cubix_mission.review.data import load_run
+    from cubix_mission.review.summary import ReviewSettings, invalid_document, summarize
+
+    settings = ReviewSettings(
+        residual_force=args.residual_force,
+        residual_torque=args.residual_torque,
+        merge_gap=args.merge_gap,
+        tag_gap=args.tag_gap,
+    )
+    run = load_run(args.log)
+    strict_invalid = not run.validation.valid and not args.lenient
+    doc = invalid_document(run) if strict_invalid else summarize(run, settings)
+    doc["validation"]["lenient"] = bool(args.lenient)
+    written = []
+    if args.plots is not None and not strict_invalid:
+        from cubix_mission.review.figures import write_figures
+
+        try:
+            written = write_figures(run, doc, args.plots)
+        except OSError as e:
+            raise CubixError(f"cannot write figures into {args.plots}: {e}") from e
     notes = sys.stderr if args.json else sys.stdout
-    if args.json:
-        print(to_json(doc))
-        if doc["log"]["truncated"]:
-            print(
-                f"warning: {args.log} is truncated; recovered up to t={doc['log']['last_time']} s",
-                file=sys.stderr,
-            )
-    else:
-        print(format_text(doc))
+    print(to_json(doc) if args.json else format_text(doc))
+    if args.json and doc["log"]["truncated"]:
+        print(
+            f"warning: {args.log} is truncated; recovered up to t={doc['log']['last_time']} s",
+            file=sys.stderr,
+        )
     if written:
         print(f"figures: {', '.join(str(p) for p in written)}", file=notes)
+    if strict_invalid:
+        print(f"error: {args.log} is invalid: {doc['outcome_message']}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not run.validation.valid:
+        print(
+            f"warning: {args.log} is invalid; {run.validation.count} problem(s) left out "
+            "of the review (--lenient)",
+            file=sys.stderr,
+        )
     return EXIT_OK

@@ -17,14 +17,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import yaml
 
 from cubix_mission.errors import ConfigError
 from cubix_mission.review.data import RunData, Series
 from cubix_mission.review.drones import drone_summary, pillars_of
 from cubix_mission.review.intervals import flag_intervals, flagged_time
 
-__all__ = ["REVIEW_FORMAT_VERSION", "AXES", "ReviewSettings", "summarize", "step_records"]
+__all__ = [
+    "REVIEW_FORMAT_VERSION",
+    "AXES",
+    "ReviewSettings",
+    "summarize",
+    "invalid_document",
+    "step_records",
+]
 
 #: Version of the JSON document; bumped when a field changes meaning or disappears.
 REVIEW_FORMAT_VERSION = 1
@@ -91,10 +97,10 @@ def _match(a: Series, t: np.ndarray, tol: float = 1e-6) -> tuple[np.ndarray, np.
 # -- steps and outcome -----------------------------------------------------------------------
 
 
-def _planned_steps(mission_text: str) -> list[tuple[str, str]] | None:
+def _planned_steps(mission: dict[str, Any] | None) -> list[tuple[str, str]] | None:
     """(name, kind) of the mission's top-level steps, None if unknown or nested."""
     try:
-        steps = yaml.safe_load(mission_text).get("steps") or []
+        steps = (mission or {}).get("steps") or []
         out = []
         for index, item in enumerate(steps):
             ((kind, body),) = item.items()
@@ -136,7 +142,7 @@ def step_records(run: RunData) -> list[dict[str, Any]]:
         rec.update(status=status, end=t, duration=t - rec["start"], message=m.get("message", ""))
     for rec in running.values():  # still running when the log ends
         rec.update(end=last, duration=last - rec["start"])
-    planned = _planned_steps(str(run.metadata.get("mission_text", "")))
+    planned = _planned_steps(run.mission)
     if planned is not None:
         seen = {r["index"] for r in records}
         for index, (name, kind) in enumerate(planned):
@@ -206,7 +212,7 @@ def _tracking(
     peak = np.nanmax(np.abs(err), axis=0)
     pos_norm = np.linalg.norm(e_pos, axis=1)
     rot = _rotation_angle(pose["quat_xyzw"][k], ref["quat_xyzw"][sel])
-    worst = int(np.nanargmax(pos_norm))
+    worst = int(np.nanargmax(pos_norm)) if np.isfinite(pos_norm).any() else 0
     return {
         "samples": int(len(k)),
         "rms": {a: _f(v) for a, v in zip(AXES, rms, strict=True)},
@@ -379,11 +385,54 @@ def _timing(run: RunData) -> dict[str, Any]:
 # -- the document ----------------------------------------------------------------------------
 
 
+def _header(run: RunData) -> dict[str, Any]:
+    """The fields every review document has: version, log, mission and validation."""
+    meta, reader = run.metadata, run.reader
+    return {
+        "review_format_version": REVIEW_FORMAT_VERSION,
+        "log": {
+            "path": str(run.path),
+            "truncated": reader.truncated,
+            "last_time": reader.last_time,
+            "recovery_note": reader.recovery_note,
+            "log_format_version": meta.get("log_format_version"),
+            "message_counts": dict(sorted(reader.message_counts().items())),
+        },
+        "mission": {
+            "name": meta.get("mission_name") or "",
+            "description": str((run.mission or {}).get("description", "")),
+            "file": meta.get("mission_file"),
+            "backend": meta.get("backend"),
+            "seed": meta.get("seed"),
+            "software_version": meta.get("software_version"),
+            "start_wall_time": meta.get("start_wall_time"),
+        },
+        "validation": run.validation.to_dict(),
+    }
+
+
+def invalid_document(run: RunData) -> dict[str, Any]:
+    """The document of a log that breaks its schemas, reviewed without ``--lenient``.
+
+    It has the header fields only (version, log, mission, validation) and the
+    outcome ``invalid``: nothing in an invalid log is trusted.
+    """
+    v = run.validation
+    first = v.problems[0] if v.problems else None
+    return {
+        **_header(run),
+        "outcome": "invalid",
+        "outcome_message": (
+            f"{v.count} problem(s): the log breaks its schemas (first: {first}); "
+            "not reviewed (--lenient reviews the messages that validate)"
+        ),
+    }
+
+
 def summarize(run: RunData, settings: ReviewSettings | None = None) -> dict[str, Any]:
     """The review document of one run (fields documented in ``docs/reviewing-runs.md``)."""
     settings = settings or ReviewSettings()
     meta = run.metadata
-    reader = run.reader
     records = step_records(run)
     outcome, message = _outcome(run, records)
     pillars = pillars_of(meta.get("environment") or {})
@@ -401,30 +450,9 @@ def summarize(run: RunData, settings: ReviewSettings | None = None) -> dict[str,
                 for name, d in run.drones.items()
                 if d.state.window(rec["start"], rec["end"]).any()
             }
-    try:
-        description = str(yaml.safe_load(str(meta.get("mission_text", ""))).get("description", ""))
-    except Exception:
-        description = ""
-    last = reader.last_time
+    last = run.reader.last_time
     return {
-        "review_format_version": REVIEW_FORMAT_VERSION,
-        "log": {
-            "path": str(run.path),
-            "truncated": reader.truncated,
-            "last_time": last,
-            "recovery_note": reader.recovery_note,
-            "log_format_version": meta.get("log_format_version"),
-            "message_counts": dict(sorted(reader.message_counts().items())),
-        },
-        "mission": {
-            "name": meta.get("mission_name") or "",
-            "description": description,
-            "file": meta.get("mission_file"),
-            "backend": meta.get("backend"),
-            "seed": meta.get("seed"),
-            "software_version": meta.get("software_version"),
-            "start_wall_time": meta.get("start_wall_time"),
-        },
+        **_header(run),
         "outcome": outcome,
         "outcome_message": message,
         "duration": last,
