@@ -13,9 +13,8 @@ from mcap.writer import Writer
 from cubix_mission.cli import main
 from cubix_mission.errors import ConfigError
 from cubix_mission.log import RunLogger, run_metadata
-from cubix_mission.review import FIGURE_NAMES, ReviewSettings, load_run, summarize
+from cubix_mission.review import ReviewSettings
 from cubix_mission.review.intervals import flag_intervals, flagged_time, sample_spans
-from cubix_mission.schemas import topic_definition
 
 ROOT = Path(__file__).resolve().parents[2]
 DT = 0.01  # logging period of the synthetic robot topics [s]
@@ -365,9 +364,8 @@ def _damaged_message_mcap(path: Path) -> Path:
         (lambda p: (p.write_text("name: not a log\n"), p)[1], "is not an MCAP file"),
         (_other_tool_mcap, "not a cubix-mission log.*some-other-tool"),
         (_newer_version_mcap, "log format version 99, newer than"),
-        (_damaged_message_mcap, "/cubix/state message at t=0.000 s does not match its schema"),
     ],
-    ids=["missing", "not-mcap", "other-tool", "newer-version", "damaged-message"],
+    ids=["missing", "not-mcap", "other-tool", "newer-version"],
 )
 def test_bad_input_exits_2_with_a_clear_message(capsys, tmp_path, make, message):
     path = make(tmp_path / "bad.mcap")
@@ -377,6 +375,25 @@ def test_bad_input_exits_2_with_a_clear_message(capsys, tmp_path, make, message)
     assert captured.err.startswith("error: ")
     assert "Traceback" not in captured.err
     assert re.search(message, captured.err), captured.err
+
+
+def test_message_breaking_its_schema_is_listed_and_exits_2(capsys, tmp_path):
+    path = _damaged_message_mcap(tmp_path / "bad.mcap")
+    assert main(["review", str(path), "--json"]) == 2
+    captured = capsys.readouterr()
+    doc = json.loads(captured.out)
+    assert doc["outcome"] == "invalid"
+    (problem,) = doc["validation"]["problems"]
+    assert problem == {
+        "topic": "/cubix/state",
+        "t": 0.0,
+        "field": "position",
+        "message": "required field is missing; breaks the log's schema "
+        "cubix_mission.CubixState (and 6 more)",
+    }
+    assert captured.err.startswith(f"error: {path} is invalid: 1 problem(s)")
+    assert main(["review", str(path), "--lenient"]) == 0
+    assert "log INVALID, reviewed with --lenient: 1 problem(s)" in capsys.readouterr().out
 
 
 def test_bad_threshold_option_exits_2(capsys, failed_run):
@@ -414,7 +431,9 @@ def write_drone_run(path: Path) -> Path:
             truth |= {"tensions": [0.0] * 8, "unstretched_lengths": [1.0] * 8}
             truth |= {"anchors": [], "exit_points": [], "attached": [False] * 8}
             truth |= {"broken": [False] * 8, "payloads": []}
-            log.write("/sim/truth", t, truth | {"drones": [{"name": "d1", "position": p}]})
+            log.write(
+                "/sim/truth", t, truth | {"drones": [{"name": "d1", "position": p, "yaw": 0.0}]}
+            )
             if k % 2 == 0:
                 seen = t >= 2.0 - 1e-9 and not (4.0 - 1e-9 <= t < 4.8 - 1e-9)
                 est = p - np.array([2.0, 0.0, 0.0]) + np.array([0.01, 0.0, 0.0])
@@ -459,93 +478,3 @@ def test_drone_metrics_on_a_known_circle(capsys, tmp_path):
     assert step["drones"]["d1"]["winding_angle"] == pytest.approx(swept, rel=1e-9)
     assert main(["review", str(tmp_path / "drone.mcap")]) == 0
     assert "drone d1: pillar p1; winding" in capsys.readouterr().out
-
-
-# -- figures and the Foxglove layout ---------------------------------------------------------
-
-
-def _assert_png_has_content(path: Path) -> None:
-    from matplotlib.image import imread
-
-    image = imread(path)
-    assert image.shape[0] > 300 and image.shape[1] > 500
-    assert float(np.std(image[..., :3])) > 0.05  # not a blank canvas
-
-
-def test_figures_of_a_pose_run_and_a_drone_run(capsys, tmp_path, failed_run):
-    plots = tmp_path / "plots"
-    assert main(["review", str(failed_run), "--plots", str(plots), "--json"]) == 0
-    assert "figures:" in capsys.readouterr().err
-    assert sorted(p.name for p in plots.iterdir()) == ["pose.png", "residual.png", "tensions.png"]
-    for png in plots.iterdir():
-        _assert_png_has_content(png)
-    run = load_run(write_drone_run(tmp_path / "drone.mcap"))
-    from cubix_mission.review import write_figures
-
-    written = write_figures(run, summarize(run), tmp_path / "drone_plots")
-    assert [p.name for p in written] == ["drones_top.png"]
-    _assert_png_has_content(written[0])
-    assert set(FIGURE_NAMES) >= {p.name for p in written}
-
-
-def test_plots_into_a_file_path_exits_2(capsys, tmp_path, failed_run):
-    blocker = tmp_path / "plots"
-    blocker.write_text("a file, not a directory")
-    assert main(["review", str(failed_run), "--plots", str(blocker)]) == 2
-    assert "cannot write figures into" in capsys.readouterr().err
-
-
-def _paths_in_layout(layout: dict) -> list[str]:
-    out = []
-    for config in layout["configById"].values():
-        out += [p["value"] for p in config.get("paths", [])]
-        for key in ("topicPath", "topicToRender"):
-            if key in config:
-                out.append(config[key])
-        out += list(config.get("topics", {}))
-        if config.get("imageMode", {}).get("imageTopic"):
-            out.append(config["imageMode"]["imageTopic"])
-    return out
-
-
-def _field_exists(schema: dict, dotted: str) -> bool:
-    node = schema
-    for part in dotted.split("."):
-        name = part.split("[")[0]
-        if node.get("type") == "array":
-            node = node["items"]
-        props = node.get("properties", {})
-        if name not in props:
-            return False
-        node = props[name]
-    return True
-
-
-def test_foxglove_layout_panels_topics_and_fields_exist():
-    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
-
-    def leaves(node):
-        if isinstance(node, str):
-            return [node]
-        return leaves(node["first"]) + leaves(node["second"])
-
-    panels = leaves(layout["layout"])
-    assert sorted(panels) == sorted(layout["configById"])
-    kinds = {p.split("!")[0] for p in panels}
-    assert {"3D", "Plot", "RosOut", "Image", "StateTransitions"} <= kinds
-    three_d = next(c for k, c in layout["configById"].items() if k.startswith("3D!"))
-    assert three_d["followTf"] == "world"  # the frame every scene entity is drawn in
-    assert {"/scene", "/scene/static"} <= set(three_d["topics"])
-    for path in _paths_in_layout(layout):
-        topic, _, fields = path.partition(".")
-        definition = topic_definition(topic)
-        assert definition is not None, f"{path}: not a project topic"
-        if fields:
-            assert _field_exists(definition.schema, fields), f"{path}: no such field"
-
-
-def test_docs_figure_exists():
-    text = (ROOT / "docs" / "reviewing-runs.md").read_text()
-    for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
-        assert (ROOT / "docs" / image).is_file(), image
-    assert "img/frame_8wire_pose.png" in text

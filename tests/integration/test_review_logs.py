@@ -210,4 +210,4 @@ def test_review_reads_a_run_killed_with_sigkill(capsys, tmp_path):
     assert [s["status"] for s in doc["steps"]].count("running") in (0, 1)
     assert main(["review", str(log)]) == 0
     text = capsys.readouterr().out
-    assert f"TRUNCATED - no footer; recovered {recovered:.3f} s of run time" in text
+    assert f"TRUNCATED - no whole footer; recovered {recovered:.3f} s of run time" in text
