@@ -172,7 +172,7 @@ def _highest_written(side: Path) -> float:
 
 def test_review_reads_a_run_killed_with_sigkill(capsys, tmp_path):
     rng = np.random.default_rng(KILL_SEED)
-    delay = float(rng.uniform(0.3, 2.0))  # wall time after logging started [s]
+    delay = float(rng.uniform(0.1, 0.6))  # wall time after logging started [s]
     log, side = tmp_path / "killed.mcap", tmp_path / "highest_t"
     side.write_bytes(b"\0" * 8)
     mission = MISSIONS / "outdoor_trees.yaml"
