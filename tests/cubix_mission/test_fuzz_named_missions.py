@@ -149,6 +149,24 @@ MALFORMED = [
     ),
 ]
 
+RAMP = "      ramp: 4.0\n      hold: 4.0\n"
+MALFORMED += [
+    (
+        "expect_tolerance_without_position",
+        sub(OT, RAMP, RAMP + "      expect: {lift_off: true, tolerance: 0.1}\n"),
+        "steps[2].tension.expect.tolerance",
+        "tolerance [m] needs a position",
+        "      expect:",
+    ),
+    (
+        "expect_unknown_key",
+        sub(OT, RAMP, RAMP + "      expect: {lift: true}\n"),
+        "steps[2].tension.expect.lift",
+        "unknown key 'lift'",
+        "      expect:",
+    ),
+]
+
 # (id, mission text, message in the preflight report)
 UNFLYABLE = [
     (
