@@ -71,6 +71,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cubix_mission.odometry_kernels import log_so3_of
 from cubix_mission.tension import (
     STATUS_FAILED,
     STATUS_OPTIMAL,
@@ -165,32 +166,8 @@ DEGENERATE_WIRE = -2
 @njit(cache=True)
 def log_so3_kernel(R, out):
     """Rotation vector (axis * angle, angle in [0, pi]) of the 3x3 ``R`` into ``out`` (3,)
-    [rad]; the same branches as :func:`cubix_mission.spatial.log_so3`."""
-    cos_theta = max(-1.0, min(1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
-    theta = math.acos(cos_theta)
-    v0 = R[2, 1] - R[1, 2]
-    v1 = R[0, 2] - R[2, 0]
-    v2 = R[1, 0] - R[0, 1]
-    if theta < 1e-6:
-        out[0], out[1], out[2] = 0.5 * v0, 0.5 * v1, 0.5 * v2
-    elif math.pi - theta < 1e-4:
-        # Near pi the antisymmetric part vanishes: take the axis from R + I.
-        k = 0
-        for j in (1, 2):
-            if R[j, j] > R[k, k]:
-                k = j
-        bkk = 0.5 * (R[k, k] + 1.0)
-        s = math.sqrt(max(bkk, 1e-300))
-        a0 = 0.5 * (R[0, k] + (1.0 if k == 0 else 0.0)) / s
-        a1 = 0.5 * (R[1, k] + (1.0 if k == 1 else 0.0)) / s
-        a2 = 0.5 * (R[2, k] + (1.0 if k == 2 else 0.0)) / s
-        n = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
-        sign = -1.0 if a0 * v0 + a1 * v1 + a2 * v2 < 0.0 else 1.0
-        scale = sign * theta / n
-        out[0], out[1], out[2] = scale * a0, scale * a1, scale * a2
-    else:
-        scale = theta / (2.0 * math.sin(theta))
-        out[0], out[1], out[2] = scale * v0, scale * v1, scale * v2
+    [rad] (:func:`cubix_mission.odometry_kernels.log_so3_of` on the flat matrix)."""
+    log_so3_of(np.ascontiguousarray(R).reshape(9), out)
 
 
 @njit(cache=True)
