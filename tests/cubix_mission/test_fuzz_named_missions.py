@@ -269,3 +269,16 @@ def test_unflyable_mission_exits_1_naming_why(tmp_path, capsys, label, text, mes
     _, code, out = check(tmp_path, capsys, text)
     assert code == 1
     assert "NOT flyable" in out.out and message in out.out, out.out
+
+
+def test_a_number_without_a_range_of_its_own_is_still_bounded(tmp_path, capsys):
+    # the robot's body mass states only "> 0": 1e308 kg would reach pinocchio
+    from cubix_mission.robot import _shipped_path
+
+    robot = _shipped_path("cubix").read_text().replace("  mass: 4.5", "  mass: 1.0e+308", 1)
+    (tmp_path / "heavy.yaml").write_text(robot)
+    path, code, out = check(tmp_path, capsys, sub(OT, "robot: cubix", "robot: heavy.yaml"))
+    assert code == 2
+    line = OT[: OT.index("robot: cubix")].count("\n") + 1
+    assert f"{path}:{line}: robot: robot description 'heavy.yaml' is invalid" in out.err, out.err
+    assert "heavy.yaml:" in out.err and "body.mass: must be <= 1e+09 kg" in out.err, out.err
