@@ -24,13 +24,17 @@ to 1e-9 m). It stops early, before anything Python must do:
 Signature (``m`` layout wires, ``w`` winches)::
 
     control_cycle(n, mode, k0, dt, odometry_every, pose, tension,
-                  winch_index, reference, trajectory, use_trajectory, ramps,
-                  monitor, phys, L0_previous, first_kick, odometry, filt,
-                  body, measured, encoder_resolution, lengths, rates,
-                  current_sigma, current_noise, current_cursor, currents)
+                  winch_index, payout_winches, reference, trajectory,
+                  use_trajectory, ramps, monitor, phys, L0_previous, first_kick,
+                  odometry, filt, body, measured, encoder_offsets,
+                  encoder_resolution, lengths, rates, current_sigma,
+                  current_noise, current_cursor, currents)
         -> (ticks, code, events)
 
 - ``mode``: 0 brake, 1 direct tension, 2 pose (:data:`MODE_*`);
+  ``winch_index`` (m,) the layout's winches (CURRENT), ``payout_winches`` the
+  winches of wires a drone carries (PAYOUT at the world's payout tension), the
+  others braked;
 - ``pose`` the 8 pose-kernel arrays, ``tension`` the 6 direct-tension arrays
   (both always passed: the one of another mode is not touched);
 - ``reference`` (24,) fixed pose reference (also written with the last one
@@ -44,7 +48,9 @@ Signature (``m`` layout wires, ``w`` winches)::
   queue_index, latest, enabled)`` of :func:`sim.sensors.odometry_sample`;
 - ``filt`` ``(state, params)`` of the odometry filter; ``body`` (23,) its
   estimate; ``measured`` (2,) ``[odometry age, delivered sample count]``;
-- encoder and current-sensor arrays as in :mod:`sim.sensors` (the caller reserves
+- ``encoder_offsets`` (w,) wire wound round a pillar behind an anchor (the
+  encoders read free length + offset); encoder and current-sensor arrays as in
+  :mod:`sim.sensors` (the caller reserves
   the noise: ``m`` current normals per tick and 16 odometry normals per sample).
 """
 
@@ -52,6 +58,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 from cubix_mission import control_kernels as ck
@@ -61,7 +68,7 @@ from cubix_mission.tension import STATUS_FAILED, STATUS_OPTIMAL
 from cubix_mission.trajectory_kernel import sample_trajectory
 from sim.physics_kernel import physics_step
 from sim.sensors import current_measure, encoder_measure, odometry_deliver, odometry_sample
-from sim.winches import BRAKE, CURRENT, FLAG_VOLTAGE_LIMITED, IO_COMMANDED, IO_CURRENT
+from sim.winches import BRAKE, CURRENT, FLAG_VOLTAGE_LIMITED, IO_COMMANDED, IO_CURRENT, PAYOUT
 
 __all__ = [
     "control_cycle",
@@ -97,16 +104,18 @@ def _residual_fires(t, out, monitor):
 
 @njit(cache=True)
 def control_cycle(  # noqa: PLR0913
-    n, mode, k0, dt, odometry_every, pose, tension, winch_index, reference,
+    n, mode, k0, dt, odometry_every, pose, tension, winch_index, payout_winches, reference,
     trajectory, use_trajectory, ramps, monitor, phys, L0_previous, first_kick, odometry,
-    filt, body, measured, encoder_resolution, lengths, rates, current_sigma, current_noise,
-    current_cursor, currents,
+    filt, body, measured, encoder_offsets, encoder_resolution, lengths, rates, current_sigma,
+    current_noise, current_cursor, currents,
 ):  # fmt: skip
     """Run up to ``n`` control ticks (module docstring)."""
     R, p, x_now, L0 = phys[0], phys[1], phys[3], phys[4]
     modes, drum_io, drum_flags = phys[10], phys[12], phys[13]
     w = modes.shape[0]
     knots, coefficients, rotations, holds = trajectory
+    paid_out = np.empty(L0.shape[0])
+    paid_out_previous = np.empty(L0.shape[0])
     for k in range(n):
         t = (k0 + k) * dt
         # -- references and the controller ---------------------------------------------
@@ -159,7 +168,9 @@ def control_cycle(  # noqa: PLR0913
             for j in range(winch_index.shape[0]):
                 drum_io[IO_COMMANDED, winch_index[j]] = wire_out[ck.W_CURRENT, j]
                 modes[winch_index[j]] = CURRENT
-        else:
+        for j in range(payout_winches.shape[0]):  # wires a drone carries pay out
+            modes[payout_winches[j]] = PAYOUT
+        if mode == MODE_BRAKE and payout_winches.shape[0] == 0:  # every drum braked
             for i in range(w):
                 drum_io[IO_CURRENT:, i] = 0.0
                 drum_flags[FLAG_VOLTAGE_LIMITED, i] = False
@@ -184,7 +195,10 @@ def control_cycle(  # noqa: PLR0913
             odometry_filter_update(filt[0], filt[1], latest)
         odometry_filter_estimate(filt[0], filt[1], now, body)
         measured[0] = now - latest[0]
-        encoder_measure(L0, L0_previous, dt, encoder_resolution, lengths, rates)
+        for i in range(L0.shape[0]):  # paid-out length: free length + wound round a pillar
+            paid_out[i] = L0[i] + encoder_offsets[i]
+            paid_out_previous[i] = L0_previous[i] + encoder_offsets[i]
+        encoder_measure(paid_out, paid_out_previous, dt, encoder_resolution, lengths, rates)
         current_measure(drum_io[IO_CURRENT], current_sigma, current_noise, current_cursor, currents)
         if events != 0:
             return k + 1, PHYSICS_EVENT, events

@@ -125,6 +125,16 @@ class SimRobot:
             odometry_age=self._age,
         )
 
+    def _steps_before_drones(self, n: int) -> int:
+        """How many of the next ``n`` steps end before the drones' next step (the
+        drone fleet, its cameras and the wire wraps step in Python after every
+        ``fleet.step`` world steps)."""
+        fleet = self.world._fleet
+        if fleet is None or not fleet.drones:
+            return n
+        every = fleet._every
+        return min(n, every - 1 - self.world._k % every)
+
     def _quiet_steps(self, n: int) -> int:
         """How many of the next ``n`` steps no pre-step hook acts at (a hook without
         ``quiet_until`` may act at any step)."""
@@ -155,10 +165,10 @@ class SimRobot:
             state read after the last completed tick (None if none ran).
         """
         w = self.world
-        n = min(n, self._quiet_steps(n))
+        n = min(n, self._quiet_steps(n), self._steps_before_drones(n))
         if (
             n <= 0
-            or w._fleet is not None
+            or w.real_time_pacing > 0.0
             or w.substeps != 1
             or self.filter is None
             or any(not box.resting for box in w.payloads.values())
@@ -172,6 +182,8 @@ class SimRobot:
         first_kick = np.array([w._first_kick])
         enabled = np.array([odometry.enabled])
         program.monitor[2] = w.odometry_config.timeout
+        if program.payout_winches.size:
+            w.winches.payout_tension = program.payout_tension
         phys = w._integrator.kernel_arrays()
         odo = (
             odometry.params, odometry.state, odometry.noise.values, odometry.noise.cursor,
@@ -183,11 +195,12 @@ class SimRobot:
         while done < n:
             ticks, code, kernel_code = control_cycle(
                 n - done, program.mode, w._k, w.dt, w._odometry_every, program.pose,
-                program.tension, program.winch_index, program.reference, program.trajectory,
-                program.use_trajectory, program.ramps, program.monitor, phys, w._L0_previous,
-                first_kick, odo, (f.state, f.params), self._body, measured,
-                w.encoders.resolution, self._lengths, self._rates, current.noise,
-                current.block.values, current.block.cursor, self._currents,
+                program.tension, program.winch_index, program.payout_winches,
+                program.reference, program.trajectory, program.use_trajectory, program.ramps,
+                program.monitor, phys, w._L0_previous, first_kick, odo, (f.state, f.params),
+                self._body, measured, w.encoder_offsets, w.encoders.resolution,
+                self._lengths, self._rates, current.noise, current.block.values,
+                current.block.cursor, self._currents,
             )  # fmt: skip
             w._k += ticks
             w._now = w._k * w.dt

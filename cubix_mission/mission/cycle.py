@@ -10,8 +10,8 @@ have left it: the state, the last command, the reference, the tension targets
 and the monitor's timer.
 
 :func:`build_cycle_program` returns None when the context needs the Python
-ticks: drones (their guidance runs between ticks), wires a drone carries (their
-winches pay out), or a tension solver other than the compiled one.
+ticks: a tension solver other than the compiled one. (The backend decides for
+its own side: the simulator runs the Python ticks where its drones step.)
 """
 
 from __future__ import annotations
@@ -62,6 +62,8 @@ class CycleProgram:
     pose: tuple
     tension: tuple
     winch_index: NDArray[np.int64]
+    payout_winches: NDArray[np.int64]
+    payout_tension: float
     reference: Array
     trajectory: tuple
     use_trajectory: bool
@@ -97,9 +99,10 @@ def _pack_reference(reference, out: Array) -> None:
 
 def build_cycle_program(ctx: RunContext, monitors: SafetyMonitors) -> CycleProgram | None:
     """The program of the next cycle, or None if only the Python ticks can run it."""
-    if ctx.drones or any(w not in ctx.attached for w in ctx.carried):
-        return None
     n = ctx.robot.num_winches
+    payout = []
+    if not ctx.safe_stopped:  # as RunContext.command: carried wires pay out
+        payout = [ctx.mission.wire(w).winch for w in ctx.carried if w not in ctx.attached]
     if n not in _DUMMIES:
         _DUMMIES[n] = _dummies(n)
     pose, tension, trajectory = _DUMMIES[n]
@@ -135,8 +138,8 @@ def build_cycle_program(ctx: RunContext, monitors: SafetyMonitors) -> CycleProgr
         [lim.residual_force, lim.residual_time, math.inf, math.nan if since is None else since]
     )
     return CycleProgram(
-        MODES[mode], pose, tension, winch_index, reference, trajectory, use_trajectory, ramps,
-        monitor,
+        MODES[mode], pose, tension, winch_index, np.array(payout, dtype=np.int64),
+        ctx.payout_tension, reference, trajectory, use_trajectory, ramps, monitor,
     )  # fmt: skip
 
 
@@ -164,5 +167,7 @@ def finish_cycle(
         cmd = controller.publish()
     else:
         cmd = WinchCommand.hold(ctx.robot.num_winches)
+    if program.payout_winches.size:
+        ctx.pay_out_carried(cmd)
     ctx.last_command = cmd
     return cmd

@@ -319,11 +319,13 @@ class Executor:
         (``run_control_ticks``) runs as many of them as it can; the Python ticks
         run the rest, with the same results."""
         done, fault = 0, None
-        if self._run_compiled is not None:
-            done, fault = self._compiled_ticks(n)
-        for _ in range(n - done):
-            f = self._control_tick()
-            fault = fault or f
+        while done < n:
+            if self._run_compiled is not None:
+                ticks, f = self._compiled_ticks(n - done)
+                done, fault = done + ticks, fault or f
+            if done < n:  # a tick only Python runs (a drone step, a fault hook acting)
+                f = self._control_tick()
+                done, fault = done + 1, fault or f
         return fault
 
     def _compiled_ticks(self, n: int) -> tuple[int, Fault | None]:
