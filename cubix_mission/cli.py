@@ -39,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="cubix-mission",
         description="Plan, run and review missions of a CubiX cable-driven parallel robot.",
     )
-    parser.add_argument("--version", action="version", version=f"cubix-mission {__version__}")
+    parser.add_argument("--version", action=_VersionAction, nargs=0, help="version and exit")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
@@ -72,6 +72,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_review_parser(sub)
     add_sim_drone_parser(sub)
     return parser
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the version and whether the compiled core is cached."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from cubix_mission.compile_cache import compile_notice
+
+        print(f"cubix-mission {__version__}\n{compile_notice()}")
+        parser.exit()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -160,6 +170,10 @@ def _run_mission(args, argv) -> int:
     from cubix_mission.preflight import check_mission
 
     mission = load_mission(args.mission)
+    from cubix_mission.compile_cache import compile_notice, kernels_cached
+
+    if not kernels_cached():
+        print(compile_notice(), file=sys.stderr, flush=True)
     report = check_mission(mission)
     if not report.flyable:
         stream = sys.stderr if not args.force else sys.stdout
