@@ -39,8 +39,9 @@ from cubix_mission.mission.cycle import (
 from cubix_mission.mission.drones import DroneRuntime, create_drone_links
 from cubix_mission.mission.model import Mission, OnFailure, StepSpec
 from cubix_mission.mission.monitors import SafetyLimits, SafetyMonitors
-from cubix_mission.mission.steps import Step, StepFailure, StepStatus, build_step
+from cubix_mission.mission.steps import ParallelStep, Step, StepFailure, StepStatus, build_step
 from cubix_mission.mission.telemetry import Telemetry
+from cubix_mission.progress import RunObserver, StepEvent
 from cubix_mission.tension import STATUS_FAILED
 
 __all__ = ["MISSION_RATE_HZ", "RunOutcome", "RunResult", "SafetyLimits", "Executor"]
@@ -89,7 +90,8 @@ class Executor:
         drones: drone name -> :class:`drone.link.DroneLink`; None builds the mission's
             links by type (:func:`cubix_mission.mission.drones.create_drone_links`, with
             ``site`` as the world).
-        truth: callable returning ground truth (simulation only) or None.
+        observer: told of each step event, fault and mission tick as they happen
+            (:class:`cubix_mission.progress.RunObserver`), or None.
     """
 
     def __init__(
@@ -102,6 +104,7 @@ class Executor:
         limits: SafetyLimits | None = None,
         drones: dict | None = None,
         compiled_cycles: bool = True,
+        observer: RunObserver | None = None,
     ) -> None:
         self.mission = mission
         self.ctx = RunContext(mission, backend, clock, site)
@@ -126,6 +129,8 @@ class Executor:
         self._timing: list[float] = []
         #: a failure that ends the run whatever the step's policy (the log cannot be written)
         self._fatal: str | None = None
+        self.observer = observer
+        self._faults_seen = 0
 
     def request_stop(self, reason: str) -> None:
         """Ask the run to stop safely at the next tick (signal-handler safe)."""
@@ -257,6 +262,8 @@ class Executor:
     def _run_step(self, spec: StepSpec, attempt: int) -> tuple[StepStatus, str, float]:
         ctx = self.ctx
         step = build_step(spec)
+        if isinstance(step, ParallelStep):  # its children's events: parent and depth
+            step.on_child = lambda *a: self._step_event(*a[:3], attempt, parent=a[3], depth=a[4])
         t_begin = ctx.clock.now()
         self._step_event(spec, "started", "", attempt)
         try:
@@ -301,6 +308,11 @@ class Executor:
                 self.telemetry.tick(ctx, ctx.last_command)
             except Exception as e:  # noqa: BLE001 - a full disk must not take the robot down
                 fault = fault or self._log_failed(e)
+        if self.observer is not None:
+            while self._faults_seen < len(ctx.faults):
+                self._faults_seen += 1
+                self.observer.on_fault(ctx.faults[self._faults_seen - 1])
+            self.observer.on_tick(ctx.clock.now())
         return fault
 
     def _log_failed(self, error: Exception) -> Fault:
@@ -468,10 +480,18 @@ class Executor:
                     "drone_link", f"drone/{rt.name}", f"drone {rt.name}: {e}", severity="warning"
                 )
 
-    def _step_event(self, spec: StepSpec, status: str, message: str, attempt: int) -> None:
+    def _step_event(
+        self, spec: StepSpec, status: str, message: str, attempt: int, parent=None, depth=0
+    ) -> None:
+        """Log a step transition and tell the observer (``parent``: the group's spec)."""
         log.info("step %s %s %s", spec.name, status, message)
+        t, up = self.ctx.clock.now(), None if parent is None else parent.index
         if self.telemetry is not None:
             try:
-                self.telemetry.step_event(self.ctx.clock.now(), spec, status, message, attempt)
+                nested = {} if up is None else {"parent": up}  # older sinks: no parent
+                self.telemetry.step_event(t, spec, status, message, attempt, **nested)
             except Exception as e:  # noqa: BLE001 - see _tick
                 self._log_failed(e)
+        if self.observer is not None:
+            event = (t, spec.index, spec.name, spec.kind, status, message, attempt, up, depth)
+            self.observer.on_step(StepEvent(*event))

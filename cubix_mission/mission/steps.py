@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import enum
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 
 import numpy as np
 
@@ -372,11 +373,22 @@ class ReleasePayloadStep(Step):
 
 
 class ParallelStep(Step):
-    """Run child steps together; succeeds when all do, fails when one fails."""
+    """Run child steps together; succeeds when all do, fails when one fails.
+
+    ``on_child(spec, status, message, parent_spec, depth)``, when set (by the executor),
+    is told each child's start and end (succeeded, failed, or aborted when the group
+    ends first), so the log and the terminal show the nested steps.
+    """
 
     def __init__(self, spec: StepSpec) -> None:
         super().__init__(spec)
         self.children = [build_step(c) for c in spec.children]
+        self.on_child: Callable[[StepSpec, str, str, StepSpec, int], None] | None = None
+        self.depth = 0
+
+    def _event(self, child: Step, status: str, message: str = "") -> None:
+        if self.on_child is not None:
+            self.on_child(child.spec, status, message, self.spec, self.depth + 1)
 
     def setup(self, ctx: RunContext) -> None:
         for c in self.children:
@@ -385,8 +397,19 @@ class ParallelStep(Step):
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         self._status = {}
+        started = []
         for c in self.children:
-            c.start(ctx)
+            if isinstance(c, ParallelStep):
+                c.on_child, c.depth = self.on_child, self.depth + 1
+            self._event(c, "started")
+            try:
+                c.start(ctx)
+            except StepFailure as e:
+                self._event(c, "failed", str(e))
+                for s in started:
+                    self._event(s, "aborted", f"group ended: {c.spec.name} failed")
+                raise
+            started.append(c)
 
     def update(self, ctx: RunContext) -> StepStatus:
         for c in self.children:
@@ -394,10 +417,14 @@ class ParallelStep(Step):
                 continue
             st = c.update(ctx)
             if st is StepStatus.FAILED:
+                self._status[c.spec.name] = st
+                c.stop(ctx)
+                self._event(c, "failed", c.message)
                 return self.fail(f"{c.spec.name}: {c.message}")
             if st is StepStatus.SUCCEEDED:
                 self._status[c.spec.name] = st
                 c.stop(ctx)
+                self._event(c, "succeeded", c.message)
         if len(self._status) == len(self.children):
             return self.succeed()
         return StepStatus.RUNNING
@@ -406,6 +433,7 @@ class ParallelStep(Step):
         for c in self.children:
             if c.spec.name not in self._status:
                 c.stop(ctx)
+                self._event(c, "aborted", f"group ended: {self.message or 'stopped'}")
 
 
 STEP_CLASSES: dict[str, type[Step]] = {

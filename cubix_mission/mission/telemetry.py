@@ -94,20 +94,27 @@ class Telemetry:
         self._static_written = False
         self.last_truth: dict | None = None
 
-    def step_event(self, t: float, spec: StepSpec, status: str, message: str, attempt: int):
-        self.logger.write(
-            "/mission/step",
-            t,
-            {
-                "t": t,
-                "index": spec.index,
-                "name": spec.name,
-                "kind": spec.kind,
-                "status": status,
-                "message": message,
-                "attempt": attempt,
-            },
-        )
+    def step_event(
+        self,
+        t: float,
+        spec: StepSpec,
+        status: str,
+        message: str,
+        attempt: int,
+        parent: int | None = None,
+    ):
+        record = {
+            "t": t,
+            "index": spec.index,
+            "name": spec.name,
+            "kind": spec.kind,
+            "status": status,
+            "message": message,
+            "attempt": attempt,
+        }
+        if parent is not None:  # a step of the parallel group at index ``parent``
+            record["parent"] = parent
+        self.logger.write("/mission/step", t, record)
         level = "info" if status in ("started", "succeeded") else "warning"
         text = f"step {spec.index} {spec.name} ({spec.kind}) {status}"
         self.logger.write(

@@ -120,7 +120,7 @@ def step_records(run: RunData) -> list[dict[str, Any]]:
     for t, m in run.steps:
         key = (int(m["index"]), int(m.get("attempt", 1)))
         status = m["status"]
-        if status == "retrying":
+        if status == "retrying" or "parent" in m:  # nested steps: their group is the record
             continue
         if status == "started" or key not in running:
             rec = {

@@ -168,13 +168,20 @@ MISSION_STEP = _topic(
     "cubix_mission.MissionStep",
     "Mission step lifecycle events, one message per transition.",
     {
-        "index": _int("position of the step in the mission, 0-based (nested: flattened)"),
+        "index": _int(
+            "position of the step in its list (the mission, or its parallel group), 0-based"
+        ),
         "name": _str("step name"),
         "kind": _str("step kind, e.g. move, tension_up, deploy_anchor"),
         "status": _str("lifecycle event", _STEP_STATUS),
         "message": _str("human-readable detail, empty if none"),
         "attempt": _int("attempt number, 1 for the first try", minimum=1),
+        "parent": _int(
+            "nested steps only: index of the enclosing parallel group (index is then the "
+            "step's position in that group)"
+        ),
     },
+    optional=("parent",),
 )
 
 MISSION_FAULT = _topic(
