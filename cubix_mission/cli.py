@@ -2,23 +2,27 @@
 
 Subcommands:
 
-- ``run MISSION [--log PATH] [--seed N]``: check and execute a mission on its
-  backend (the simulator by default), logging to MCAP.
-- ``check MISSION``: load and validate a mission file without running it.
+- ``run MISSION [--log PATH] [--seed N] [--json]``: check and execute a mission on
+  its backend (the simulator by default), logging to MCAP; each step is printed as it
+  starts and ends (:mod:`cubix_mission.progress`), or written as NDJSON events.
+- ``check MISSION [--json]``: load and validate a mission file without running it.
 - ``sim-drone --link mavlink|tello ...``: serve one simulated drone on loopback
   (:mod:`cubix_mission.sim_drone_cli`).
 - ``review LOG [--plots DIR] [--json]``: summarise a run log, draw its figures
   (:mod:`cubix_mission.review`).
 
 Exit codes: 0 success, 1 mission failed, 2 bad input (mission file, options),
-130 stopped by the operator (SIGINT / SIGTERM) after a safe stop.
+130 stopped by the operator (SIGINT / SIGTERM) after a safe stop. docs/cli.md has
+every flag and the JSON formats.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
+import re
 import signal
 import sys
 from pathlib import Path
@@ -51,6 +55,11 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--backend", help="override the mission's backend (default: sim)")
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     run.add_argument(
+        "--json",
+        action="store_true",
+        help="write NDJSON events to stdout (human text to stderr); see docs/cli.md",
+    )
+    run.add_argument(
         "--inject",
         action="append",
         default=[],
@@ -69,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
         "1 not flyable, 2 malformed)",
     )
     check.add_argument("mission", type=Path, help="mission YAML file")
+    check.add_argument("--json", action="store_true", help="the report as one JSON object")
     add_review_parser(sub)
     add_sim_drone_parser(sub)
     return parser
@@ -119,12 +129,85 @@ def _dispatch(parser, args, argv) -> int:
             return run_sim_drone(args)
     except MissionError as e:
         print(f"error: mission file is invalid\n{e}", file=sys.stderr)
+        _json_error(args, e, _problems_of(e, args.mission))
         return EXIT_BAD_INPUT
     except CubixError as e:
         print(f"error: {e}", file=sys.stderr)
+        _json_error(args, e, [])
         return EXIT_BAD_INPUT
     parser.error(f"unknown command {args.command}")
     return EXIT_BAD_INPUT
+
+
+def _json_error(args, error: Exception, problems: list[dict]) -> None:
+    """``run --json`` / ``check --json``: bad input still ends in one JSON object."""
+    if not getattr(args, "json", False):
+        return
+    if args.command == "check":
+        doc = {"mission_file": str(args.mission), "valid": False, "flyable": False}
+        _print_json({**doc, "mission": None, "problems": problems, "warnings": []})
+    elif args.command == "run":
+        _print_json(
+            {"event": "error", "exit_code": EXIT_BAD_INPUT, "message": str(error)}
+            | {"problems": problems}
+        )
+
+
+def _print_json(doc: dict) -> None:
+    print(json.dumps(doc), flush=True)
+
+
+def _problems_of(error: MissionError, path: Path) -> list[dict]:
+    """A malformed mission's problems as dicts: file, line, field, message."""
+    items = getattr(error, "problems", None)
+    if items:
+        return [
+            {"file": p.file, "line": p.line, "field": p.path or None, "message": p.message}
+            for p in items
+        ]
+    m = re.match(r"^(.*?):(\d+): (.*)$", str(error), re.S)  # a YAML error: file:line: text
+    if m:
+        return [{"file": m[1], "line": int(m[2]), "field": None, "message": m[3]}]
+    return [{"file": str(path), "line": None, "field": None, "message": str(error)}]
+
+
+def _report_json(path: Path, mission, report) -> dict:
+    """The preflight report of a loaded mission as one JSON object (docs/cli.md)."""
+    specs: list = []
+
+    def walk(steps):
+        for spec in steps:
+            specs.append(spec)
+            walk(spec.children)
+
+    walk(mission.steps)
+    problems, warnings = [], []
+    verdicts = report.steps
+    # the first verdict is the start pose and the plan; then one per step, depth first
+    located = zip(verdicts[1:], specs, strict=False) if len(verdicts) == len(specs) + 1 else ()
+    where = {id(v): s for v, s in located if (v.name, v.kind) == (s.name, s.kind)}
+    for v in verdicts:
+        spec = where.get(id(v))
+        base = {
+            "file": str(path),
+            "line": spec.line if spec is not None else None,
+            "field": spec.path if spec is not None else None,
+            "step": None if v.index < 0 else v.name,
+            "kind": v.kind,
+        }
+        problems += [{**base, "message": p} for p in v.problems]
+        warnings += [{**base, "message": n} for n in v.notes]
+    return {
+        "mission_file": str(path),
+        "valid": True,
+        "flyable": report.flyable,
+        "mission": mission.name,
+        "steps": len(mission.steps),
+        "wires": len(mission.wires),
+        "backend": mission.backend,
+        "problems": problems,
+        "warnings": warnings,
+    }
 
 
 def _check(args) -> int:
@@ -132,6 +215,10 @@ def _check(args) -> int:
     from cubix_mission.preflight import check_mission
 
     mission = load_mission(args.mission)
+    if args.json:
+        report = check_mission(mission)
+        _print_json(_report_json(args.mission, mission, report))
+        return EXIT_OK if report.flyable else EXIT_FAILED
     print(
         f"{args.mission}: valid ({mission.name}: {len(mission.steps)} steps, "
         f"{len(mission.wires)} wires, backend {mission.backend})"
@@ -175,16 +262,26 @@ def _run_mission(args, argv) -> int:
     if not kernels_cached():
         print(compile_notice(), file=sys.stderr, flush=True)
     report = check_mission(mission)
+    # with --json, stdout carries the events only
+    human = sys.stderr if args.json else sys.stdout
     if not report.flyable:
-        stream = sys.stderr if not args.force else sys.stdout
+        stream = sys.stderr if not args.force else human
         print(report.format(), file=stream)
         if not args.force:
-            print(
-                "refusing to run an unflyable mission (use --force to run it anyway)",
-                file=sys.stderr,
-            )
+            refusal = "refusing to run an unflyable mission (use --force to run it anyway)"
+            print(refusal, file=sys.stderr)
+            if args.json:
+                preflight = _report_json(args.mission, mission, report)
+                _print_json(
+                    {"event": "error", "exit_code": EXIT_FAILED, "message": refusal}
+                    | {"problems": preflight["problems"], "preflight": preflight}
+                )
             return EXIT_FAILED
-        print("--force: running a mission the preflight check found unflyable", flush=True)
+        print(
+            "--force: running a mission the preflight check found unflyable",
+            file=human,
+            flush=True,
+        )
     if args.seed is not None:
         if args.seed < 0:
             raise CubixError(f"--seed must be >= 0, got {args.seed}")
@@ -221,10 +318,17 @@ def _run_mission(args, argv) -> int:
     )
     logger = RunLogger(path, metadata=metadata)
     logger.open()
+    observer = _observer(args, mission)
     try:
-        result = _execute(args, mission, backend, world, logger, path, backend_name)
+        result = _execute(args, mission, backend, world, logger, path, backend_name, observer)
     except KeyboardInterrupt:
-        print("stopped at once (second interrupt): winches braked; log closed", file=sys.stderr)
+        message = "stopped at once (second interrupt): winches braked; log closed"
+        print(message, file=sys.stderr)
+        if args.json:
+            _print_json(
+                {"event": "run_finished", "outcome": "stopped", "message": message}
+                | {"exit_code": EXIT_STOPPED, "log": str(path)}
+            )
         return EXIT_STOPPED
     finally:
         # nothing may interrupt closing the log
@@ -233,15 +337,58 @@ def _run_mission(args, argv) -> int:
             logger.close()
         except OSError as e:
             print(f"error: the log {path} could not be closed: {e}", file=sys.stderr)
-    _print_summary(result, path, quiet=args.quiet)
-    return {
+    code = {
         RunOutcome.SUCCEEDED: EXIT_OK,
         RunOutcome.FAILED: EXIT_FAILED,
         RunOutcome.STOPPED: EXIT_STOPPED,
     }[result.outcome]
+    if observer is not None:
+        for f in result.faults[observer.faults_seen :]:  # after the last mission tick
+            observer.on_fault(f)
+        if hasattr(observer, "close"):
+            observer.close()
+    if args.json:
+        observer.emit("run_finished", **_finished(result, code, path))
+    if not (args.json and args.quiet):
+        _print_summary(result, path, stream=human)
+    return code
 
 
-def _execute(args, mission, backend, world, logger, path, backend_name):
+def _observer(args, mission):
+    """What the run shows as it happens: NDJSON events, step lines, or nothing."""
+    from cubix_mission.progress import JsonEvents, TerminalProgress
+
+    if args.json:
+        return JsonEvents(sys.stdout)
+    return None if args.quiet else TerminalProgress(mission, sys.stdout)
+
+
+def _finished(result, code: int, path: Path) -> dict:
+    """The fields of the ``run_finished`` event (docs/cli.md)."""
+    import numpy as np
+
+    timing = np.asarray(result.control_step_us) if result.control_step_us else None
+    rtf = result.duration / result.wall_time if result.wall_time > 0 else None
+    return {
+        "outcome": result.outcome.value,
+        "message": result.message,
+        "exit_code": code,
+        "duration": result.duration,
+        "wall_time": result.wall_time,
+        "real_time_factor": rtf,
+        "control_step_us": None
+        if timing is None
+        else {"median": float(np.median(timing)), "p99": float(np.percentile(timing, 99))},
+        "steps": {
+            status: sum(r["status"] == status for r in result.steps)
+            for status in ("succeeded", "failed", "aborted")
+        },
+        "faults": len(result.faults),
+        "log": str(path),
+    }
+
+
+def _execute(args, mission, backend, world, logger, path, backend_name, observer):
     """Build the executor, hand it the stop signals, run."""
     from cubix_mission.mission.drones import create_drone_links
     from cubix_mission.mission.executor import Executor
@@ -255,6 +402,7 @@ def _execute(args, mission, backend, world, logger, path, backend_name):
         site=world,
         telemetry=Telemetry(logger, mission, truth),
         drones=create_drone_links(mission, world),
+        observer=observer,
     )
     interrupts = {"n": 0}
 
@@ -267,7 +415,17 @@ def _execute(args, mission, backend, world, logger, path, backend_name):
         executor.request_stop(signal.Signals(signum).name)
 
     _install_stop_handlers(on_signal)
-    if not args.quiet:
+    if args.json:
+        observer.emit(
+            "run_started",
+            mission=mission.name,
+            mission_file=str(args.mission),
+            seed=mission.seed,
+            backend=backend_name,
+            log=str(path),
+            steps=len(mission.steps),
+        )
+    elif not args.quiet:
         print(
             f"running {mission.name} ({len(mission.steps)} steps) on {backend_name}, "
             f"seed {mission.seed}; log: {path}",
@@ -280,25 +438,21 @@ def _drone_names(mission) -> list[str]:
     return [d.name for d in getattr(mission, "drones", ())]
 
 
-def _print_summary(result, path: Path, quiet: bool) -> None:
+def _print_summary(result, path: Path, stream) -> None:
+    """Outcome, run and wall time, control-step timing, log path (the steps and faults
+    were printed as they happened)."""
     import numpy as np
 
-    if not quiet:
-        for r in result.steps:
-            dur = r["t_end"] - r["t_start"]
-            msg = f"  {r['message']}" if r["message"] else ""
-            print(f"  [{r['status']:>9}] {r['index']:>2} {r['name']:<24} {dur:7.2f} s{msg}")
-        for f in result.faults:
-            print(f"  fault {f.kind} at t={f.t:.2f} s ({f.source}): {f.message}")
     timing = np.asarray(result.control_step_us) if result.control_step_us else np.zeros(1)
     rtf = result.duration / result.wall_time if result.wall_time > 0 else float("nan")
-    print(f"{result.outcome.value}: {result.message}")
+    print(f"{result.outcome.value}: {result.message}", file=stream)
     print(
         f"simulated {result.duration:.1f} s in {result.wall_time:.1f} s wall "
         f"({rtf:.1f}x real time); control step median {np.median(timing):.0f} us, "
-        f"p99 {np.percentile(timing, 99):.0f} us"
+        f"p99 {np.percentile(timing, 99):.0f} us",
+        file=stream,
     )
-    print(f"log: {path}")
+    print(f"log: {path}", file=stream, flush=True)
 
 
 if __name__ == "__main__":
