@@ -78,7 +78,9 @@ class RunData:
         reader: the open :class:`LogReader` (truncation, metadata, counts).
         metadata: the decoded run metadata.
         wire_winch: wire name -> winch index (from the mission text), may be empty.
-        state, reference, tension, wrench, truth: the robot topics as :class:`Series`.
+        state, reference, tension, wrench, truth, current: the robot topics as
+            :class:`Series` (``state`` also ``wire_lengths``, ``wire_speeds`` and
+            ``winch_currents`` per winch; ``truth`` also ``exit_points`` and ``wraps``).
         steps: ``(t, message)`` of ``/mission/step``; faults: of ``/mission/fault``.
         drones: drone name -> :class:`DroneData`.
         validation: what broke the log's schemas (those messages are left out).
@@ -97,6 +99,7 @@ class RunData:
     steps: list[tuple[float, dict]]
     faults: list[tuple[float, dict]]
     drones: dict[str, DroneData]
+    current: Series = field(default_factory=Series)
     control_step_us: np.ndarray = field(default_factory=lambda: np.zeros(0))
     validation: Validation = field(default_factory=Validation)
     mission: dict[str, Any] | None = None
@@ -255,8 +258,11 @@ def load_run(path: str | Path) -> RunData:
             "position": lambda m: m["position"],
             "rpy": lambda m: m["rpy"],
             "quat_xyzw": lambda m: m["quat_xyzw"],
+            "wire_lengths": lambda m: m["wire_lengths"],
+            "wire_speeds": lambda m: m["wire_speeds"],
+            "winch_currents": lambda m: m.get("winch_currents") or [],
         },
-        {"position", "rpy", "quat_xyzw"},
+        {"position", "rpy", "quat_xyzw", "wire_lengths", "wire_speeds", "winch_currents"},
     )
     reference = _series(
         reader,
@@ -306,14 +312,23 @@ def load_run(path: str | Path) -> RunData:
             "tensions": lambda m: m["tensions"],
             "attached": lambda m: m["attached"],
             "anchors": lambda m: _xyz(m["anchors"]),
+            "exit_points": lambda m: _xyz(m.get("exit_points") or []),
             "drones": lambda m: m.get("drones") or [],
+            "wraps": lambda m: m.get("wraps") or [],
         },
-        {"position", "quat_xyzw", "tensions", "attached", "anchors"},
+        {"position", "quat_xyzw", "tensions", "attached", "anchors", "exit_points"},
     )
     if len(truth):  # roll, pitch, yaw of the true pose, for tracking against the reference
         truth.fields["rpy"] = np.array(
             [rpy_from_matrix(matrix_from_quat_xyzw(q)) for q in truth["quat_xyzw"]]
         ).reshape(-1, 3)
+    current = _series(
+        reader,
+        messages,
+        "/cubix/current",
+        {"winches": lambda m: m["winches"], "current": lambda m: m["current"]},
+        {"winches", "current"},
+    )
     control_us = np.array(
         [
             m["control_step_us"]
@@ -336,6 +351,7 @@ def load_run(path: str | Path) -> RunData:
         tension=tension,
         wrench=wrench,
         truth=truth,
+        current=current,
         steps=messages.get("/mission/step", []),
         faults=messages.get("/mission/fault", []),
         drones=_drones(reader, messages),

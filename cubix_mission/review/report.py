@@ -1,4 +1,6 @@
-"""``cubix-mission review RUN.mcap [--plots DIR] [--json] [--lenient]``: report and CLI.
+"""``cubix-mission review RUN.mcap [--plots DIR [--format F] [--dpi N]] [--json] [--lenient]``.
+
+The report and the command line.
 
 The text report is printed from the same document as ``--json``
 (:func:`~cubix_mission.review.summary.summarize`), in friendlier units (mm,
@@ -261,7 +263,18 @@ def add_review_parser(subparsers) -> argparse.ArgumentParser:
     """Add the ``review`` subcommand to an ``argparse`` subparsers object."""
     p = subparsers.add_parser("review", help="summarise a run log and draw its figures")
     p.add_argument("log", type=Path, help="MCAP run log (also a truncated one)")
-    p.add_argument("--plots", type=Path, metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument("--plots", type=Path, metavar="DIR", help="write the figures into DIR")
+    p.add_argument(
+        "--format",
+        dest="formats",
+        action="append",
+        type=_formats,
+        metavar="F",
+        help="figure format(s): png, svg; repeat or separate by commas (default png)",
+    )
+    p.add_argument(
+        "--dpi", type=_dpi, default=150, metavar="N", help="resolution of PNG figures (default 150)"
+    )
     p.add_argument("--json", action="store_true", help="print the JSON document only")
     p.add_argument(
         "--lenient",
@@ -299,6 +312,28 @@ def add_review_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def _formats(text: str) -> list[str]:
+    from cubix_mission.review.figures import FORMATS
+
+    out = [f.strip().lower() for f in text.split(",") if f.strip()]
+    bad = [f for f in out if f not in FORMATS]
+    if bad or not out:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a figure format; choose from {', '.join(FORMATS)} (e.g. png,svg)"
+        )
+    return out
+
+
+def _dpi(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 10 <= value <= 1200:
+        raise argparse.ArgumentTypeError(f"{text!r}: the dpi must be an integer 10..1200, e.g. 150")
+    return value
+
+
 def run_review(args: argparse.Namespace) -> int:
     """Run ``review`` with parsed arguments; returns the exit code."""
     try:
@@ -333,7 +368,8 @@ def _review(args: argparse.Namespace) -> int:
         from cubix_mission.review.figures import write_figures
 
         try:
-            written = write_figures(run, doc, args.plots)
+            formats = [f for group in (args.formats or [["png"]]) for f in group]
+            written = write_figures(run, doc, args.plots, formats=formats, dpi=args.dpi)
         except OSError as e:
             raise CubixError(f"cannot write figures into {args.plots}: {e}") from e
     notes = sys.stderr if args.json else sys.stdout

@@ -1,4 +1,6 @@
-"""Review figures and the Foxglove layout, on the synthetic logs of test_review.py."""
+"""Review figures and the Foxglove layout, on small synthetic logs (test_review.py's and a
+direct-tension one written here): which figures each log kind gets, the plotted data against
+an independent computation from the messages, legends of what occurs, formats and dpi."""
 
 from __future__ import annotations
 
@@ -10,14 +12,204 @@ import numpy as np
 import pytest
 
 from cubix_mission.cli import main
-from cubix_mission.review import FIGURE_NAMES, load_run, summarize
+from cubix_mission.log import LogReader, RunLogger
+from cubix_mission.review import FIGURE_NAMES, load_run, summarize, write_figures
+from cubix_mission.review.figures import _draw, _wanted
 from cubix_mission.schemas import topic_definition
-from tests.cubix_mission.test_review import ROOT, write_drone_run, write_failed_run
+from tests.cubix_mission.test_review import (
+    ROOT,
+    WINCHES,
+    WIRES,
+    _meta,
+    _step,
+    write_drone_run,
+    write_failed_run,
+)
 
 
 @pytest.fixture(scope="module")
 def failed_run(tmp_path_factory) -> Path:
     return write_failed_run(tmp_path_factory.mktemp("figures") / "failed.mcap")
+
+
+def write_direct_run(path: Path) -> Path:
+    """Direct tension control (no reference, no wrench), 2 s at 50 Hz: all four wires
+    commanded 20 N (true 19 N), winches 1 and 3 with the same wire length."""
+    text = "name: direct\nwires:\n" + "".join(
+        f"  - {{name: {w}, winch: {k}}}\n" for w, k in zip(WIRES, WINCHES, strict=True)
+    )
+    text += "steps:\n  - set_tensions: {name: pull}\n"
+    zero = [0.0] * 3
+    with RunLogger(path, metadata=_meta(text)) as log:
+        _step(log, 0.0, 0, "pull", "set_tensions", "started")
+        for k in range(100):
+            t = k * 0.02
+            lengths = [1.0 + 0.01 * w * t for w in range(8)]
+            lengths[3] = lengths[1]
+            state = {"t": t, "position": [0.0, -0.5 + 0.5 * t, 0.4], "rpy": zero}
+            state |= {"quat_xyzw": [0.0, 0.0, 0.0, 1.0], "linear_velocity": zero}
+            state |= {"angular_velocity": zero, "wire_lengths": lengths}
+            log.write("/cubix/state", t, state | {"wire_speeds": [0.01] * 8, "odometry_ok": True})
+            tension = {"t": t, "wires": list(WIRES), "reference": [20.0] * 4, "final": [20.0] * 4}
+            tension |= {"min": [5.0] * 4, "max": [180.0] * 4, "saturated_low": [False] * 4}
+            tension |= {"saturated_high": [False] * 4, "status": "direct", "solve_time_us": 0.0}
+            log.write("/cubix/tension", t, tension)
+            truth = {"t": t, "position": state["position"], "quat_xyzw": [0, 0, 0, 1]}
+            truth |= {"linear_velocity": zero, "angular_velocity": zero, "tensions": [19.0] * 8}
+            truth |= {"unstretched_lengths": [1.0] * 8, "attached": [True] * 8}
+            truth |= {"anchors": [{"x": 0.0, "y": 0.0, "z": 1.0}] * 8, "broken": [False] * 8}
+            truth |= {"exit_points": [{"x": 0.0, "y": 0.0, "z": 0.5}] * 8, "payloads": []}
+            log.write("/sim/truth", t, truth)
+        _step(log, 2.0, 0, "pull", "set_tensions", "succeeded")
+    return path
+
+
+@pytest.fixture(scope="module")
+def direct_run(tmp_path_factory) -> Path:
+    return write_direct_run(tmp_path_factory.mktemp("figures") / "direct.mcap")
+
+
+@pytest.fixture(scope="module")
+def drone_run(tmp_path_factory) -> Path:
+    return write_drone_run(tmp_path_factory.mktemp("figures") / "drone.mcap")
+
+
+def _figures(path: Path) -> dict:
+    """Figure kind -> the drawn matplotlib figure, for every kind the log supports."""
+    run = load_run(path)
+    doc = summarize(run)
+    return {kind: _draw(kind, run, doc) for kind, wanted in _wanted(run, doc).items() if wanted}
+
+
+def _legend_labels(fig) -> set[str]:
+    legends = [*fig.legends, *(ax.get_legend() for ax in fig.axes)]
+    return {t.get_text() for lg in legends if lg is not None for t in lg.get_texts()}
+
+
+def _data_labels(fig) -> set[str]:
+    """Labels of the lines (with finite data) and collections drawn in ``fig``'s axes."""
+    out = set()
+    for ax in fig.axes:
+        for line in ax.get_lines():
+            if np.isfinite(np.asarray(line.get_ydata(), dtype=float)).any():
+                out.add(line.get_label())
+        out |= {c.get_label() for c in ax.collections}
+    return out
+
+
+# -- which figures for which log -------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "log, kinds",
+    [
+        ("failed_run", {"pose", "tracking_error", "tensions", "residual", "winches"}),
+        ("direct_run", {"position", "tensions", "winches"}),
+        ("drone_run", {"drones_time", "drones_top"}),
+    ],
+)
+def test_each_log_kind_gets_the_figures_of_its_data(request, tmp_path, log, kinds):
+    run = load_run(request.getfixturevalue(log))
+    written = write_figures(run, summarize(run), tmp_path / "plots")
+    assert {p.stem for p in written} == kinds
+    assert {p.name for p in written} <= set(FIGURE_NAMES)
+    for png in written:
+        _assert_png_has_content(png)
+
+
+# -- plotted data ----------------------------------------------------------------------------
+
+
+def _line(fig, ylabel: str, label: str):
+    (ax,) = [ax for ax in fig.axes if ax.get_ylabel() == ylabel]
+    (line,) = [ln for ln in ax.get_lines() if ln.get_label() == label]
+    return line
+
+
+def test_tracking_error_panel_plots_the_logged_error_in_mm(failed_run):
+    fig = _figures(failed_run)["tracking_error"]
+    reader = LogReader(failed_run).open()
+    ref = {round(t, 6): m["position"] for t, m in reader.read_topic("/cubix/reference")}
+    states = reader.read_topic("/cubix/state")
+    t_want = np.array([t for t, _ in states])
+    want = np.array([1e3 * (np.array(m["position"]) - ref[round(t, 6)]) for t, m in states])
+    for j, axis in enumerate("xz"):
+        line = _line(fig, f"e {axis} [mm]", "estimate - q_ref")
+        np.testing.assert_allclose(line.get_xdata(), t_want, atol=1e-9)
+        np.testing.assert_allclose(line.get_ydata(), want[:, 2 * j], atol=1e-6)
+    # move_a: x error 3 mm, z error 4 mm sin(2 pi t): the plotted range says so
+    z = _line(fig, "e z [mm]", "estimate - q_ref").get_ydata()
+    assert np.nanmax(z) == pytest.approx(4.0, rel=1e-3)
+    # the per-step RMS bar of move_a in x sits at 3 mm over [0.5, 2.5]
+    (ax,) = [ax for ax in fig.axes if ax.get_ylabel() == "e x [mm]"]
+    (bars,) = [c for c in ax.collections if c.get_label() == "RMS per step (estimate)"]
+    segments = [s for s in bars.get_segments() if s[0][0] == pytest.approx(0.5)]
+    assert segments[0][:, 1] == pytest.approx([3.0, 3.0])
+    assert segments[0][1][0] == pytest.approx(2.5)
+
+
+def test_step_labels_are_horizontal_and_do_not_overlap(failed_run):
+    fig = _figures(failed_run)["pose"]
+    fig.draw_without_rendering()
+    band = fig.axes[0]
+    texts = [t for t in band.texts if t.get_text()]
+    assert [t.get_text() for t in texts] == ["tie", "move_a", "traverse"][-len(texts) :]
+    assert len(texts) >= 2 and all(t.get_rotation() == 0 for t in texts)
+    boxes = sorted((t.get_window_extent() for t in texts), key=lambda b: b.x0)
+    for left, right in zip(boxes, boxes[1:], strict=False):
+        assert left.x1 <= right.x0
+
+
+# -- legends list what occurs ----------------------------------------------------------------
+
+
+def test_legends_list_only_what_occurs(failed_run, direct_run):
+    pose = _figures(failed_run)
+    assert {"a wire on f_max", "wrench not realised"} <= _legend_labels(pose["pose"])
+    assert {"on f_max", "on f_min", "true (simulator)"} <= _legend_labels(pose["tensions"])
+    direct = _figures(direct_run)
+    proxies = {"estimate", "truth (simulator)"}  # line styles explained in position.png
+    for kind, fig in direct.items():
+        labels = _legend_labels(fig)
+        assert not labels & {"a wire on f_max", "wrench not realised", "on f_max", "on f_min"}
+        assert labels - proxies <= _data_labels(fig), kind
+    # coinciding curves are one entry: all wires commanded 20 N, winches 1 and 3 equally long
+    assert "f_ref" not in _legend_labels(direct["tensions"])  # f_ref = f_final throughout
+    winch_labels = _legend_labels(direct["winches"])
+    assert "a = b" in winch_labels and "a" not in winch_labels
+
+
+# -- formats and resolution ------------------------------------------------------------------
+
+
+def test_svg_and_dpi_options(capsys, tmp_path, direct_run):
+    from matplotlib.image import imread
+
+    sizes = {}
+    for dpi in (60, 120):
+        out = tmp_path / f"dpi{dpi}"
+        args = ["review", str(direct_run), "--plots", str(out), "--dpi", str(dpi)]
+        assert main([*args, "--format", "png,svg", "--format", "svg"]) == 0
+        names = sorted(p.name for p in out.iterdir())
+        assert names == sorted(
+            f"{k}.{f}" for k in ("position", "tensions", "winches") for f in ("png", "svg")
+        )
+        assert (out / "tensions.svg").read_text().lstrip().startswith("<?xml")
+        sizes[dpi] = imread(out / "tensions.png").shape[:2]
+    ratio = np.array(sizes[120]) / np.array(sizes[60])
+    np.testing.assert_allclose(ratio, 2.0, rtol=0.03)
+    assert "figures:" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "option, message",
+    [(["--format", "pdf"], "is not a figure format"), (["--dpi", "0"], "dpi must be an integer")],
+)
+def test_bad_format_or_dpi_exits_2(capsys, tmp_path, direct_run, option, message):
+    with pytest.raises(SystemExit) as e:
+        main(["review", str(direct_run), "--plots", str(tmp_path), *option])
+    assert e.value.code == 2
+    assert message in capsys.readouterr().err
 
 
 # -- figures and the Foxglove layout ---------------------------------------------------------
@@ -35,14 +227,13 @@ def test_figures_of_a_pose_run_and_a_drone_run(capsys, tmp_path, failed_run):
     plots = tmp_path / "plots"
     assert main(["review", str(failed_run), "--plots", str(plots), "--json"]) == 0
     assert "figures:" in capsys.readouterr().err
-    assert sorted(p.name for p in plots.iterdir()) == ["pose.png", "residual.png", "tensions.png"]
+    expected = ["pose.png", "residual.png", "tensions.png", "tracking_error.png", "winches.png"]
+    assert sorted(p.name for p in plots.iterdir()) == expected
     for png in plots.iterdir():
         _assert_png_has_content(png)
     run = load_run(write_drone_run(tmp_path / "drone.mcap"))
-    from cubix_mission.review import write_figures
-
     written = write_figures(run, summarize(run), tmp_path / "drone_plots")
-    assert [p.name for p in written] == ["drones_top.png"]
+    assert [p.name for p in written] == ["drones_time.png", "drones_top.png"]
     _assert_png_has_content(written[0])
     assert set(FIGURE_NAMES) >= {p.name for p in written}
 
@@ -108,3 +299,24 @@ def test_docs_figure_exists():
     for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text):
         assert (ROOT / "docs" / image).is_file(), image
     assert "img/frame_8wire_pose.png" in text
+
+
+def test_narrow_steps_get_a_number_or_nothing_and_a_key():
+    from cubix_mission.review.figures_style import draw_step_band, paper_figure
+
+    names = [
+        ("approach", 0.0, 10.0),
+        ("grab", 10.0, 10.4),
+        ("g", 10.4, 10.45),
+        ("lift", 10.45, 20.0),
+    ]
+    steps = [{"index": k, "name": n, "start": a, "end": b} for k, (n, a, b) in enumerate(names)]
+    fig, band, _ = paper_figure(1)
+    draw_step_band(band, {"steps": steps, "log": {"last_time": 20.0}})
+    fig.draw_without_rendering()
+    texts = [t for t in band.texts if t.get_text()]
+    assert [t.get_text() for t in texts] == ["approach", "2", "lift"]  # "g" has no room at all
+    assert band.get_title(loc="left") == "steps: 2 grab, 3 g"
+    boxes = sorted((t.get_window_extent() for t in texts), key=lambda b: b.x0)
+    for left, right in zip(boxes, boxes[1:], strict=False):
+        assert left.x1 <= right.x0

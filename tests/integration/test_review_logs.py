@@ -114,8 +114,11 @@ def test_summary_agrees_with_the_raw_topics(capsys, mission_log, name):
 @pytest.mark.parametrize(
     ("name", "expected"),
     [
-        ("frame_8wire", ["pose.png", "residual.png", "tensions.png"]),
-        ("outdoor_trees", ["position.png", "tensions.png"]),
+        (
+            "frame_8wire",
+            ["pose.png", "residual.png", "tensions.png", "tracking_error.png", "winches.png"],
+        ),
+        ("outdoor_trees", ["position.png", "tensions.png", "winches.png"]),
     ],
 )
 def test_figures_for_each_mission_type(capsys, tmp_path, mission_log, name, expected):
