@@ -262,8 +262,10 @@ class Executor:
     def _run_step(self, spec: StepSpec, attempt: int) -> tuple[StepStatus, str, float]:
         ctx = self.ctx
         step = build_step(spec)
-        if isinstance(step, ParallelStep):  # its children's events: parent and depth
-            step.on_child = lambda *a: self._step_event(*a[:3], attempt, parent=a[3], depth=a[4])
+        if isinstance(step, ParallelStep):  # its children's events: parent, depth, attempt
+            step.on_child = lambda child, status, text, parent, depth, tries: self._step_event(
+                child, status, text, tries, parent=parent, depth=depth
+            )
         t_begin = ctx.clock.now()
         self._step_event(spec, "started", "", attempt)
         try:

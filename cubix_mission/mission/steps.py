@@ -18,7 +18,7 @@ import numpy as np
 from cubix_mission.dynamics import GRAVITY
 from cubix_mission.errors import CubixError
 from cubix_mission.mission.context import ControlMode, RunContext, TensionRamp
-from cubix_mission.mission.model import PoseSpec, StepSpec
+from cubix_mission.mission.model import OnFailure, PoseSpec, StepSpec
 from cubix_mission.spatial import log_so3, matrix_from_rpy
 from cubix_mission.trajectory import Pose, Trajectory
 from cubix_mission.wire_speed import check_wire_speeds
@@ -373,22 +373,30 @@ class ReleasePayloadStep(Step):
 
 
 class ParallelStep(Step):
-    """Run child steps together; succeeds when all do, fails when one fails.
+    """Run child steps together; succeeds when all do (or failed with ``on_failure:
+    continue``), fails when one fails for good.
 
-    ``on_child(spec, status, message, parent_spec, depth)``, when set (by the executor),
-    is told each child's start and end (succeeded, failed, or aborted when the group
-    ends first), so the log and the terminal show the nested steps.
+    Each child keeps its own run policy, as a top-level step does: its ``timeout``
+    (from its own start), ``on_failure: retry`` (the child starts again, a
+    ``retrying`` event is logged, the others go on) and ``continue`` (the group
+    goes on without it).
+
+    ``on_child(spec, status, message, parent_spec, depth, attempt)``, when set (by the
+    executor), is told each child's start and end (succeeded, failed, retrying, or
+    aborted when the group ends first), so the log and the terminal show the nested
+    steps.
     """
 
     def __init__(self, spec: StepSpec) -> None:
         super().__init__(spec)
         self.children = [build_step(c) for c in spec.children]
-        self.on_child: Callable[[StepSpec, str, str, StepSpec, int], None] | None = None
+        self.on_child: Callable[..., None] | None = None
         self.depth = 0
 
     def _event(self, child: Step, status: str, message: str = "") -> None:
         if self.on_child is not None:
-            self.on_child(child.spec, status, message, self.spec, self.depth + 1)
+            attempt = self._attempts.get(child.spec.name, 1)
+            self.on_child(child.spec, status, message, self.spec, self.depth + 1, attempt)
 
     def setup(self, ctx: RunContext) -> None:
         for c in self.children:
@@ -397,13 +405,11 @@ class ParallelStep(Step):
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         self._status = {}
+        self._attempts: dict[str, int] = {}
         started = []
         for c in self.children:
-            if isinstance(c, ParallelStep):
-                c.on_child, c.depth = self.on_child, self.depth + 1
-            self._event(c, "started")
             try:
-                c.start(ctx)
+                self._start_child(ctx, c)
             except StepFailure as e:
                 self._event(c, "failed", str(e))
                 for s in started:
@@ -411,21 +417,58 @@ class ParallelStep(Step):
                 raise
             started.append(c)
 
+    def _start_child(self, ctx: RunContext, child: Step) -> None:
+        if isinstance(child, ParallelStep):
+            child.on_child, child.depth = self.on_child, self.depth + 1
+        self._event(child, "started")
+        child.start(ctx)
+
+    def _child_failed(self, ctx: RunContext, i: int, child: Step) -> StepStatus | None:
+        """Apply the child's policy to its failure; a status ends the group."""
+        spec = child.spec
+        name = spec.name
+        child.stop(ctx)
+        self._event(child, "failed", child.message)
+        attempt = self._attempts.get(name, 1)
+        if spec.on_failure is OnFailure.RETRY and attempt <= spec.retries:
+            self._event(child, "retrying", child.message)
+            self._attempts[name] = attempt + 1
+            fresh = build_step(spec)
+            self.children[i] = fresh
+            try:
+                fresh.setup(ctx)
+                self._start_child(ctx, fresh)
+            except StepFailure as e:
+                fresh.message = str(e)
+                return self._child_failed(ctx, i, fresh)
+            return None
+        self._status[name] = StepStatus.FAILED
+        if spec.on_failure is OnFailure.CONTINUE:
+            return None
+        return self.fail(f"{name}: {child.message}")
+
     def update(self, ctx: RunContext) -> StepStatus:
-        for c in self.children:
+        now = ctx.clock.now()
+        for i, c in enumerate(self.children):
             if c.spec.name in self._status:
                 continue
             st = c.update(ctx)
+            if st is StepStatus.RUNNING and now - c.t_start > c.spec.timeout:
+                c.message = f"timed out after {c.spec.timeout:.1f} s"
+                ctx.fault("step_timeout", c.spec.name, c.message)
+                st = StepStatus.FAILED
             if st is StepStatus.FAILED:
-                self._status[c.spec.name] = st
-                c.stop(ctx)
-                self._event(c, "failed", c.message)
-                return self.fail(f"{c.spec.name}: {c.message}")
-            if st is StepStatus.SUCCEEDED:
+                ended = self._child_failed(ctx, i, c)
+                if ended is not None:
+                    return ended
+            elif st is StepStatus.SUCCEEDED:
                 self._status[c.spec.name] = st
                 c.stop(ctx)
                 self._event(c, "succeeded", c.message)
         if len(self._status) == len(self.children):
+            failed = [n for n, st in self._status.items() if st is StepStatus.FAILED]
+            if failed:
+                return self.succeed(f"failed and allowed to continue: {', '.join(failed)}")
             return self.succeed()
         return StepStatus.RUNNING
 
