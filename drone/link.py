@@ -54,6 +54,9 @@ class DroneState:
         armed: motors armed.
         ok: the link is healthy (recent telemetry, no error reported).
         message: last status or error text from the drone or adapter.
+        crashed: the drone reported a crash (a hard hit: motors off, it falls and
+            does not fly again); ``message`` says what it hit. Links that cannot
+            tell leave it False.
     """
 
     t: float
@@ -65,6 +68,7 @@ class DroneState:
     armed: bool
     ok: bool
     message: str = ""
+    crashed: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(

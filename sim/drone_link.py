@@ -133,6 +133,8 @@ class SimDroneLink:
             flying=d.flying,
             armed=d.armed,
             ok=True,
+            message="" if d.crashed is None else f"crashed: {d.crashed}",
+            crashed=d.crashed is not None,
         )
         self._last_state = state
         return state

@@ -12,7 +12,9 @@ Tello endpoints and the in-process :class:`sim.drone_link.SimDroneLink` drive it
 - stepping: :meth:`~SimDrone.step` ``(dt)`` (a :class:`sim.world.SimWorld` calls it
   for the drones it owns; a stand-alone endpoint may call it itself);
 - wire hooks (used by :mod:`sim.wrap`): :meth:`~SimDrone.set_external_force` and
-  :meth:`~SimDrone.set_tether`.
+  :meth:`~SimDrone.set_tether`;
+- contact hooks (used by :mod:`sim.drone_contact`): :meth:`~SimDrone.apply_contact`,
+  :meth:`~SimDrone.crash` and :attr:`~SimDrone.crashed`.
 
 Model. The autopilot tracks the velocity command in the level body frame FLU
 (x forward, y left, z up; heading ``psi`` about world z). Seen from outside, that
@@ -43,8 +45,9 @@ Phases: on the ground (disarmed or idle), taking off (climbs at up to
 ``takeoff_speed`` to ``hover_height`` above the ground with a critically damped
 height hold, commands ignored),
 flying, landing (descends at ``land_speed``, disarms on touchdown), falling
-(after :meth:`emergency`). Without a velocity command for ``command_timeout``
-the drone hovers (commands zero velocity), as Tello's and PX4's do.
+(after :meth:`emergency` or :meth:`crash`; a crashed drone does not arm again).
+Without a velocity command for ``command_timeout`` the drone hovers (commands zero
+velocity), as Tello's and PX4's do.
 
 Odometry (visual-inertial, like the Tello's downward camera): the frame
 ``odom`` is the drone's pose at construction (z up, x along its heading).
@@ -136,6 +139,10 @@ class SimDrone:
         self._phase = _IDLE
         self.armed = False
         self.battery = 1.0
+        #: why the drone crashed (:meth:`crash`), None while it is whole
+        self.crashed: str | None = None
+        #: downward speed of the last touchdown on the ground [m/s] (0 before any)
+        self.touchdown_speed = 0.0
         self._origin = p.copy()
         self._yaw0 = float(yaw_in_world)
         c, s = math.cos(self._yaw0), math.sin(self._yaw0)
@@ -164,7 +171,10 @@ class SimDrone:
         return self._t
 
     def arm(self) -> None:
-        """Spin up the motors on the ground (no lift until commanded up)."""
+        """Spin up the motors on the ground (no lift until commanded up); a crashed
+        drone's motors stay off."""
+        if self.crashed is not None:
+            return
         if self._phase == _FALL:
             raise ConfigError(f"drone {self.name}: cannot arm while falling")
         self.armed = True
@@ -179,7 +189,7 @@ class SimDrone:
 
     def takeoff(self) -> None:
         """Arm and climb to ``hover_height`` above the ground (no-op when flying)."""
-        if self._phase in (_TAKEOFF, _FLY):
+        if self._phase in (_TAKEOFF, _FLY) or self.crashed is not None:
             return
         self.arm()
         self._phase = _TAKEOFF
@@ -195,6 +205,13 @@ class SimDrone:
         """Motors off at once: the drone falls."""
         self.armed = False
         self._phase = _FALL if self._height() > 1e-3 else _IDLE
+
+    def crash(self, reason: str) -> None:
+        """A hard hit (:mod:`sim.drone_contact`): motors off, the drone falls and stays
+        down; the first ``reason`` is kept in :attr:`crashed`."""
+        if self.crashed is None:
+            self.crashed = reason
+        self.emergency()
 
     def set_velocity_command(self, v_body_flu, yaw_rate: float) -> None:
         """Velocity setpoint in the level body frame FLU [m/s] and yaw rate [rad/s].
@@ -237,6 +254,16 @@ class SimDrone:
         if not (np.all(np.isfinite(centre)) and math.isfinite(length) and length >= 0.0):
             raise ConfigError(f"drone {self.name}: bad tether {centre}, {length}")
         self._tether = _Tether(centre, float(length))
+
+    def apply_contact(self, position_in_world, velocity_in_world) -> None:
+        """Position [m] and velocity [m/s] a contact solve resolved after :meth:`step`
+        (the odometry sees the push, noise-free; the last history entry is redone)."""
+        p_old = self._p
+        self._p = np.array(position_in_world, dtype=float).reshape(3)
+        self._v = np.array(velocity_in_world, dtype=float).reshape(3)
+        self._odometry_displacement(self._p - p_old)
+        self.history.pop()
+        self._record()
 
     # ----------------------------------------------------------------- physics
     def _height(self) -> float:
@@ -300,6 +327,7 @@ class SimDrone:
         if self._p[2] <= self.ground_height:
             self._p[2] = self.ground_height
             if self._v[2] <= 0.0:
+                self.touchdown_speed = -float(self._v[2])
                 self._v[:] = 0.0
                 self._r = 0.0
                 self._a_thrust[:] = 0.0
@@ -338,11 +366,15 @@ class SimDrone:
         n = self.rng.standard_normal(3)
         self._gust = a * self._gust + sigma * n * np.array([1.0, 1.0, 0.5])
 
-    def _update_odometry(self, displacement: np.ndarray, dt: float) -> None:
-        odo, c = self._odo, self.config
+    def _odometry_displacement(self, displacement: np.ndarray) -> None:
+        odo = self._odo
         d = self._R0_T @ displacement
         ch, sh = math.cos(odo.heading_error), math.sin(odo.heading_error)
         odo.position += odo.scale * np.array([ch * d[0] - sh * d[1], sh * d[0] + ch * d[1], d[2]])
+
+    def _update_odometry(self, displacement: np.ndarray, dt: float) -> None:
+        odo, c = self._odo, self.config
+        self._odometry_displacement(displacement)
         if self.rng is not None and self.flying:
             n = self.rng.standard_normal(7)
             odo.velocity_noise = c.odometry_velocity_noise * n[4:]

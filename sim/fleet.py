@@ -3,7 +3,10 @@
 The world owns one :class:`DroneFleet`. Drones are stepped every ``config.step``
 of simulated time (5 ms: their dynamics are slow next to the body's), after the
 body's physics; the wire models of :mod:`sim.wrap` run just before them, so the
-back-tension and tether a drone feels are those of the current geometry.
+back-tension and tether a drone feels are those of the current geometry. After
+their own steps :class:`sim.drone_contact.DroneContact` (the fleet's pymunk space,
+made with the first drone) resolves their contacts with the environment's pillars,
+platforms, trees, frame posts and ceiling and with each other; a hard hit is a crash.
 
 Random streams: drone ``k`` (in the order added) draws from
 ``default_rng(SeedSequence(seed, spawn_key=(DRONE_STREAM_BASE + k, s)))`` with
@@ -22,6 +25,7 @@ import numpy as np
 from cubix_mission.errors import ConfigError
 from drone.camera_model import CameraIntrinsics
 from sim.camera import TagRenderer, pillar_surfaces, tag_transforms_for_pillar
+from sim.drone_contact import DroneContact, DroneContactConfig
 from sim.drone_link import SimDroneLink
 from sim.drones import SimDrone, SimDroneConfig
 
@@ -36,11 +40,16 @@ class DroneFleet:
     """Drones, their links and wire models in one world.
 
     Args:
-        world: the owning world (clock, environment, seed, step).
+        world: the owning world (clock, environment, seed, step; its ``events``
+            list, if any, gets the contact and crash events).
+        contact: the drones' contact parameters (Tello EDU by default).
     """
 
-    def __init__(self, world) -> None:
+    def __init__(self, world, contact: DroneContactConfig | None = None) -> None:
         self.world = world
+        self.contact_config = contact or DroneContactConfig()
+        #: the drones' contact model (sim.drone_contact), made with the first drone
+        self.contact: DroneContact | None = None
         self.drones: dict[str, SimDrone] = {}
         self.links: dict[str, SimDroneLink] = {}
         self.wraps: dict[int, Any] = {}  #: winch -> sim.wrap.WireWrap
@@ -91,6 +100,10 @@ class DroneFleet:
         drone.history.clear()
         drone._record()
         self.drones[name] = drone
+        if self.contact is None:
+            events = getattr(self.world, "events", None)
+            self.contact = DroneContact(self.world.environment, self.contact_config, events)
+        self.contact.add(drone)
         return drone
 
     def drone(self, name: str) -> SimDrone:
@@ -158,12 +171,15 @@ class DroneFleet:
         return bool(self.drones) and k % self._every == 0
 
     def step(self) -> None:
-        """One drone step: wire models first (forces, tethers, drums), then the drones."""
+        """One drone step: wire models first (forces, tethers, drums), then the drones,
+        then their contacts."""
         h = self._every * self.world.dt
         for wrap in self.wraps.values():
             wrap.update(h)
+        self.contact.before_step()
         for drone in self.drones.values():
             drone.step(h)
+        self.contact.after_step(h, self.world.now())
 
     # ------------------------------------------------------------------ faults
     def inject_fault(self, fault, t: float) -> None:

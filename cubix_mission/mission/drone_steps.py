@@ -50,9 +50,16 @@ class _DroneStep(Step):
         return rt
 
     def setup(self, ctx: RunContext) -> None:
-        self.runtime(ctx)
+        crash = self.runtime(ctx).crash_fault(ctx)
+        if crash:
+            raise StepFailure(crash)
 
     def link_lost(self, ctx: RunContext, rt) -> str | None:
+        """Why the drone is gone: crashed (at once), or its link silent for
+        ``LINK_TIMEOUT``; None while it is there."""
+        crash = rt.crash_fault(ctx)
+        if crash:
+            return crash
         rec = rt.last
         if rec is None or rec.state.ok:
             self._silent_since = None

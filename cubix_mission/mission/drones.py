@@ -18,10 +18,15 @@ MAVLink and Tello links plug in without changes here.
 rate from the executor's tick, whichever step (if any) gave it a flight, and
 queues its log messages (``/drone/<name>/state``, ``command``, ``tag`` and a
 low-rate ``image``) for :class:`cubix_mission.mission.telemetry.Telemetry`.
+A drone whose link reports a crash (``DroneState.crashed``) is down for the run:
+:meth:`DroneRuntime.crash_fault` records it once as a ``drone_crash`` fault, and
+the drone step flying it fails at once (the mission then stops safely, as for a
+lost link).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from importlib.metadata import entry_points
@@ -48,6 +53,8 @@ __all__ = [
     "transform_camera_to_body",
     "DroneRuntime",
 ]
+
+log = logging.getLogger(__name__)
 
 LinkFactory = Callable[[DroneSpec, Mission, Any], DroneLink]
 GROUP = "cubix_mission.drone_links"
@@ -176,6 +183,9 @@ class DroneRuntime:
         self._next_tick = -math.inf
         self._next_image = -math.inf
         self.connected = False
+        #: why the drone crashed (its link's report), None while it flies on
+        self.crash: str | None = None
+        self._crash_fault = None
 
     @property
     def name(self) -> str:
@@ -200,8 +210,21 @@ class DroneRuntime:
             self._next_tick = t + period
         record = self.pilot.tick()
         self.last = record
+        if record.state.crashed and self.crash is None:
+            self.crash = f"drone {self.name}: {record.state.message or 'crashed'}"
+            log.error("%s", self.crash)
         self._log(t, record)
         return record
+
+    def crash_fault(self, ctx) -> str | None:
+        """The crash message, recorded as a ``drone_crash`` fault of ``ctx`` (a
+        :class:`cubix_mission.mission.context.RunContext`) the first time; None
+        while the drone has not crashed."""
+        if self.crash is None:
+            return None
+        if self._crash_fault is None:
+            self._crash_fault = ctx.fault("drone_crash", f"drone/{self.name}", self.crash)
+        return self.crash
 
     # ------------------------------------------------------------------ telemetry
     def _log(self, t: float, rec: PilotRecord) -> None:
