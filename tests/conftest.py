@@ -11,6 +11,7 @@ with ``--dist load``, which hands out contiguous chunks).
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 
 def pytest_collection_modifyitems(config, items):
@@ -24,40 +25,39 @@ def pytest_xdist_auto_num_workers(config):
     return (os.cpu_count() or 1) + 1
 
 
+#: set when this session compiled the core from a cold cache: the log of that run
+COLD_LOG_ENV = "CUBIX_TEST_COLD_COMPILE_LOG"
+
+
 def pytest_configure(config):
     """Before the xdist workers start, compile the 1 kHz core once if numba's cache is
     cold (the first run after an install): otherwise every worker compiles the same
-    kernels at the same time, several times the CPU."""
+    kernels at the same time, several times the CPU. The run's log is kept for
+    ``tests/integration/test_compile_determinism.py`` (workers inherit the path)."""
     if os.environ.get("PYTEST_XDIST_WORKER") or not getattr(config.option, "numprocesses", None):
         return
     from cubix_mission.compile_cache import kernels_cached
 
     if not kernels_cached():
-        _run_a_short_mission()
+        import tempfile
+
+        log = Path(tempfile.mkdtemp(prefix="cubix-cold-")) / "cold.mcap"
+        run_short_mission(log)
+        os.environ[COLD_LOG_ENV] = str(log)
 
 
-def _run_a_short_mission() -> None:
-    """frame_8wire up to its first move: direct tension, pose control, the compiled
-    cycle, the sensors and the physics all run (and are compiled and cached)."""
-    import tempfile
-    from pathlib import Path
-
-    from cubix_mission.backends import create_backend
-    from cubix_mission.mission.executor import Executor
-    from cubix_mission.mission.schema import load_mission
-
+def short_mission_file(directory) -> Path:
+    """frame_8wire up to its first move (tension-up, then a lift): direct tension, pose
+    control, the compiled cycle, the sensors and the physics all run."""
     path = Path(__file__).resolve().parents[1] / "missions" / "frame_8wire.yaml"
     text = path.read_text().split("  - move:\n      name: over_the_box")[0]
-    with tempfile.TemporaryDirectory() as tmp:
-        short = Path(tmp) / "warm_up.yaml"
-        short.write_text(text)
-        mission = load_mission(short)
-    backend, world = create_backend(
-        "sim",
-        mission.robot,
-        mission.environment,
-        seed=0,
-        start_position=mission.start.position,
-        start_rpy=mission.start.rpy,
-    )
-    Executor(mission, backend, world, site=world).run()
+    short = Path(directory) / "lift.yaml"
+    short.write_text(text.replace("name: frame_8wire", "name: lift"))
+    return short
+
+
+def run_short_mission(log) -> int:
+    """Run :func:`short_mission_file` through the CLI, logging to ``log``."""
+    from cubix_mission.cli import main
+
+    return main(["run", str(short_mission_file(log.parent)), "--log", str(log), "--quiet"])
