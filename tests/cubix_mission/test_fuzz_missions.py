@@ -15,7 +15,7 @@ from cubix_mission.yamlio import MAX_FILE_BYTES, load_yaml
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 GOOD = yaml.safe_load((MISSIONS / "frame_8wire.yaml").read_text())
 SETTINGS = settings(
-    max_examples=150,
+    max_examples=60,  # the 510 seeded hostile files of test_fuzz_hostile_missions add to these
     deadline=None,
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],

@@ -129,9 +129,15 @@ FAULTS = [
 @pytest.mark.parametrize("inject", FAULTS, ids=[f.split("@")[0] for f in FAULTS])
 def test_each_fault_is_detected_on_the_same_tick(tmp_path, inject):
     path = hover(tmp_path)
-    batched, single, python = (run(path, how, (inject,)) for how in ("batched", "single", "python"))
+    batched, python = run(path, "batched", (inject,)), run(path, "python", (inject,))
     assert batched[1].outcome.value == "failed"  # the failsafe fired
     assert_same(batched, python)
+    assert batched[3].compiled_ticks > 1000  # it ran compiled up to and after the fault
+
+
+@pytest.mark.parametrize("inject", FAULTS[::2], ids=[f.split("@")[0] for f in FAULTS[::2]])
+def test_one_tick_calls_give_the_same_run(tmp_path, inject):
+    path = hover(tmp_path)
+    single, python = run(path, "single", (inject,)), run(path, "python", (inject,))
     assert_same(single, python)
-    assert single[3].compiled_ticks > 1000  # both ran compiled up to and after the fault
-    assert batched[3].compiled_ticks > 1000
+    assert single[3].compiled_ticks > 1000

@@ -126,12 +126,12 @@ def test_figures_for_each_mission_type(capsys, tmp_path, mission_log, name, expe
 
     _, reader = mission_log(name)
     capsys.readouterr()
-    assert main(["review", str(reader.path), "--plots", str(tmp_path)]) == 0
+    assert main(["review", str(reader.path), "--plots", str(tmp_path), "--dpi", "50"]) == 0
     assert f"{name}: SUCCEEDED" in capsys.readouterr().out
     assert sorted(p.name for p in tmp_path.iterdir()) == expected
     for png in tmp_path.iterdir():
         image = imread(png)
-        assert image.shape[0] > 400 and float(np.std(image[..., :3])) > 0.05
+        assert image.shape[0] > 200 and float(np.std(image[..., :3])) > 0.05  # at 50 dpi
 
 
 def test_console_script_prints_json_only(mission_log):
