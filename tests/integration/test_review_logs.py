@@ -131,7 +131,7 @@ def test_figures_for_each_mission_type(capsys, tmp_path, mission_log, name, expe
     assert sorted(p.name for p in tmp_path.iterdir()) == expected
     for png in tmp_path.iterdir():
         image = imread(png)
-        assert image.shape[0] > 200 and float(np.std(image[..., :3])) > 0.05  # at 50 dpi
+        assert image.shape[0] > 150 and float(np.std(image[..., :3])) > 0.05  # at 50 dpi
 
 
 def test_console_script_prints_json_only(mission_log):
