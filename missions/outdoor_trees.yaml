@@ -2,12 +2,17 @@
 # tree) moves from the left tree to the right one, y from -0.5 m to +0.5 m, driven
 # by direct tension commands (4 wires: an underactuated, self-levelling pendulum).
 #
-# The tension sets below are static equilibria computed for this geometry (trees
-# 3 m apart, wires tied 1.5 m up on the side of each trunk facing +-x): with the
-# left pair at 20.16 N and the right pair at 14.52 N the cube hangs at y = -0.6 m,
-# z = 0.45 m, rolled 12 degrees toward the tree that pulls harder; swapping the
-# two moves it to y = +0.6 m. Ramping between them walks it across. A small
-# wire-speed damping (control.tension_damping) keeps the pendulum from swinging.
+# The hanging moves give the position (`to: {position}`): the tensions that hold the
+# cube there are its static equilibrium (force and moment balance with the tilt the
+# cube takes), computed by `check` and again when the step starts, then ramped to
+# (docs/planning.md). For this geometry (trees 3 m apart, wires tied 1.5 m up on the
+# side of each trunk facing +-x) `check` reports, at y = -0.6 m, z = 0.45 m: the
+# left pair 20.16 N, the right pair 14.52 N, rolled 12.2 degrees toward the tree
+# that pulls harder; at y = +0.6 m the two swap. Ramping between them walks the cube
+# across. Those numbers written as `targets: {left_w: 20.16, ...}` are the same
+# mission (the form the last two steps use: resting on the ground is no hanging
+# equilibrium, so setting down and slackening give tensions below the weight).
+# A small wire-speed damping (control.tension_damping) keeps the pendulum from swinging.
 name: outdoor_trees
 description: "4 wires on two trees; move from the left tree to the right by tension commands"
 robot: cubix
@@ -50,16 +55,17 @@ steps:
   - tension_up: {name: take_up_slack, wires: all, tension: 8.0, timeout: 30}
   - tension:
       name: lift_off
-      targets: {left_w: 20.16, left_e: 20.16, right_e: 14.52, right_w: 14.52}
+      to: {position: [0.0, -0.6, 0.45]}   # left pair 20.16 N, right pair 14.52 N
       ramp: 4.0
       hold: 4.0
   - tension:
       name: traverse_to_right_tree
-      targets: {left_w: 14.52, left_e: 14.52, right_e: 20.16, right_w: 20.16}
+      to: {position: [0.0, 0.6, 0.45]}    # the two pairs swap
       ramp: 12.0
       hold: 5.0
+      expect: {position: [0.0, 0.6, 0.45], tolerance: 0.1}
   - tension:
-      name: set_down
+      name: set_down                      # below the weight: down onto the ground
       targets: {left_w: 11.3, left_e: 11.3, right_e: 17.0, right_w: 17.0}
       ramp: 4.0
       hold: 3.0

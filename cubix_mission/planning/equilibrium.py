@@ -30,10 +30,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize, root
 
+from cubix_mission.errors import ConfigError
 from cubix_mission.kinematics import wire_matrix
 from cubix_mission.spatial import matrix_from_rpy
 
-__all__ = ["Equilibrium", "solve_equilibrium", "balance_residual", "targets_for_position"]
+__all__ = [
+    "Equilibrium",
+    "solve_equilibrium",
+    "balance_residual",
+    "targets_for_position",
+    "hanging_problems",
+]
 
 
 @dataclass(frozen=True)
@@ -99,6 +106,17 @@ def solve_equilibrium(
 
     x0 = np.concatenate([np.asarray(rpy_guess, float), ref / scale])
     bounds = [(-np.pi / 2, np.pi / 2)] * 3 + [(f_min / scale, f_max / scale)] * m
+    try:
+        return _solve(balance, x0, bounds, ref, scale, position, f_min, f_max, tolerance,
+                      max_iterations, m)  # fmt: skip
+    except ConfigError as e:  # a wire of zero length on the way (exit point on its anchor)
+        return Equilibrium(
+            position, x0[:3], np.clip(ref, f_min, f_max), np.inf, False,
+            f"no equilibrium at {np.round(position, 3).tolist()} m: {e}",
+        )  # fmt: skip
+
+
+def _solve(balance, x0, bounds, ref, scale, position, f_min, f_max, tolerance, max_iterations, m):
     res = minimize(
         lambda x: float(np.sum((x[3:] - ref / scale) ** 2)),
         x0,
@@ -174,6 +192,28 @@ def targets_for_position(
         body, exits, anchors, position, f_min, f_max, max_iterations=max_iterations
     )
     return {w.name: float(f) for w, f in zip(ordered, eq.tensions, strict=True)}, eq
+
+
+def hanging_problems(robot, environment, eq: Equilibrium) -> list[str]:
+    """What is wrong with the body hanging at ``eq``'s pose: a corner under the ground
+    or above the ceiling (the balance assumed it hangs free), empty if nothing."""
+    R = matrix_from_rpy(eq.rpy)
+    z = (R @ np.asarray(robot.corners_in_body, float).T)[2] + eq.position[2]
+    at = np.round(eq.position, 3).tolist()
+    out = []
+    ground = environment.ground.height
+    if z.min() < ground - 1e-3:
+        out.append(
+            f"at {at} m the body would hang with its lowest corner at z={z.min():.3f} m, "
+            f"under the ground ({ground:g} m): it would rest on the ground instead (give a "
+            f"higher position, or 'targets' below its weight to set it down)"
+        )
+    if environment.ceiling is not None and z.max() > environment.ceiling + 1e-3:
+        out.append(
+            f"at {at} m the body would reach z={z.max():.3f} m, above the ceiling "
+            f"({environment.ceiling:g} m)"
+        )
+    return out
 
 
 def reachable_region(mission, points: int = 5) -> tuple[np.ndarray, np.ndarray]:

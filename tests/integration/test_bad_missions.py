@@ -39,8 +39,8 @@ CASES = [
         "  - {name: right_e, winch: 0, anchor: right_tree.north}",
     ),
     (
-        variant("targets: {left_w: 20.16,", "targets: {left_x: 20.16,"),
-        "steps[2].tension.targets.left_x",
+        variant("targets: {left_w: 11.3,", "targets: {left_x: 11.3,"),
+        "steps[4].tension.targets.left_x",
         "unknown wire 'left_x'",
         "      targets: {left_x",
     ),
@@ -59,12 +59,12 @@ CASES = [
     (variant("winch: 3,", "winch: 9,"), "wires[3].winch", "must be <= 7", "  - {name: left_e"),
     (
         variant(
-            "      targets: {left_w: 14.52, left_e: 14.52, right_e: 20.16",
-            "      targets: {left_w: 14.52, left_e: 14.52, right_e: 200.0",
+            "      targets: {left_w: 11.3, left_e: 11.3, right_e: 17.0",
+            "      targets: {left_w: 11.3, left_e: 11.3, right_e: 200.0",
         ),
-        "steps[3].tension.targets.right_e",
+        "steps[4].tension.targets.right_e",
         "must be <= 180.0",
-        "      targets: {left_w: 14.52",
+        "      targets: {left_w: 11.3",
     ),
     (
         variant("name: outdoor_trees\n", "name: outdoor_trees\nname: again\n"),

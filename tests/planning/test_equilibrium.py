@@ -123,6 +123,48 @@ def test_tension_step_by_pose_errors(tmp_path, old, new, match):
     assert not report.flyable and match in report.format()
 
 
+def test_outdoor_trees_moves_by_pose_to_the_hand_computed_tensions(tmp_path):
+    """missions/outdoor_trees.yaml gives its hanging moves as positions: check reports
+    the hand-computed tensions and the self-levelling roll for them, and the same
+    mission written with those numbers as targets is flyable too."""
+    text = Path("missions/outdoor_trees.yaml").read_text()
+    report = check_mission(load_mission("missions/outdoor_trees.yaml"))
+    assert report.flyable, report.format()
+    notes = {s.name: " ".join(s.notes) for s in report.steps}
+    assert "rpy [-12.2, 0.0, 0.0] deg" in notes["lift_off"]
+    assert "left_w 20.16 N, left_e 20.16 N" in notes["lift_off"]
+    assert "right_e 14.52 N, right_w 14.52 N" in notes["lift_off"]
+    assert "rpy [12.2, 0.0, 0.0] deg" in notes["traverse_to_right_tree"]
+    assert "right_e 20.16 N, right_w 20.16 N" in notes["traverse_to_right_tree"]
+    hand = text.replace(
+        "to: {position: [0.0, -0.6, 0.45]}",
+        "targets: {left_w: 20.16, left_e: 20.16, right_e: 14.52, right_w: 14.52}",
+    ).replace(
+        "to: {position: [0.0, 0.6, 0.45]}",
+        "targets: {left_w: 14.52, left_e: 14.52, right_e: 20.16, right_w: 20.16}",
+    )
+    assert "to: {position" not in hand.split("steps:\n")[1]
+    (tmp_path / "hand.yaml").write_text(hand)
+    assert check_mission(load_mission(tmp_path / "hand.yaml")).flyable
+
+
+def test_a_position_under_the_ground_fails_the_check(tmp_path):
+    """A balance the body cannot hang in (a corner under the ground) is refused."""
+    path = pose_mission(tmp_path, TREES_BY_POSE.replace("0.45]}\n", "0.10]}\n", 1))
+    report = check_mission(load_mission(path))
+    assert not report.flyable
+    (bad,) = [v for v in report.steps if not v.ok]
+    assert bad.name == "lift_off"
+    assert "its lowest corner at z=-0.0" in bad.problems[0]
+    assert "under the ground (0 m)" in bad.problems[0]
+
+
+def test_a_wire_of_zero_length_is_no_equilibrium_not_a_crash(trees):
+    mission, body, exits, anchors = trees
+    eq = solve_equilibrium(body, exits, anchors, anchors[0] - exits[0], 5.0, 180.0)
+    assert not eq.ok and "zero length" in eq.message
+
+
 def test_reachable_region_of_the_two_tree_layout(trees):
     from cubix_mission.planning.equilibrium import reachable_region
 

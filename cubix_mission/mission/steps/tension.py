@@ -110,6 +110,12 @@ def _equilibrium(params, robot, attached, payload, f_min, f_max):
     return targets_for_position(robot, attached.values(), payload, params.to, f_min, f_max)
 
 
+def _hanging_problems(robot, environment, eq):
+    from cubix_mission.planning.equilibrium import hanging_problems
+
+    return hanging_problems(robot, environment, eq)
+
+
 class TensionStep(Step):
     """Ramp direct tension targets linearly over ``ramp`` seconds, then hold (the ramp
     is evaluated at every control tick, :class:`~cubix_mission.mission.context.TensionRamp`),
@@ -154,9 +160,11 @@ class TensionStep(Step):
             if not eq.ok:
                 verdict.fail(eq.message)
             else:
+                for problem in _hanging_problems(plan.robot, plan.mission.environment, eq):
+                    verdict.fail(problem)
                 verdict.notes.append(
                     f"to {np.round(eq.position, 3).tolist()} m: hangs at rpy "
-                    f"{np.degrees(eq.rpy).round(1).tolist()} deg with "
+                    f"{(np.degrees(eq.rpy).round(1) + 0.0).tolist()} deg with "
                     + ", ".join(f"{w} {f:.2f} N" for w, f in targets.items())
                 )
         problem = unattached_wires(self.params.targets, plan.attached, self.kind)
@@ -173,8 +181,10 @@ class TensionStep(Step):
             self._targets, eq = _equilibrium(
                 self.params, ctx.robot, ctx.attached, payload, ctx.f_min, ctx.f_max
             )
-            if not eq.ok:
-                raise StepFailure(eq.message)
+            problems = [eq.message] if not eq.ok else []
+            problems += _hanging_problems(ctx.robot, ctx.mission.environment, eq) if eq.ok else []
+            if problems:
+                raise StepFailure("; ".join(problems))
         problems = [unattached_wires(self._targets, ctx.attached, self.kind)]
         problems += tension_problems(self._targets, ctx.f_min, ctx.f_max)
         problems = [p for p in problems if p]
