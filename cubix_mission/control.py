@@ -107,8 +107,10 @@ class _KernelBuffers:
         self.wires[ck.R_F_MIN] = f_min
         self.wires[ck.R_F_MAX] = f_max
         self.wires[ck.R_WINCH] = layout.winches
-        self.inputs = np.zeros(ck.NUM_INPUTS + robot.num_winches)
-        self.speeds = self.inputs[ck.I_WIRE_SPEEDS :]
+        n = robot.num_winches
+        self.inputs = np.zeros(ck.NUM_INPUTS + 2 * n)
+        self.speeds = self.inputs[ck.I_WIRE_SPEEDS : ck.I_WIRE_SPEEDS + n]
+        self.paid_out = self.inputs[ck.I_WIRE_SPEEDS + n :]  # the drum radius of eq. 3
         self.wire_out = np.zeros((ck.NUM_WIRE_OUT, m))
         self.flags = np.zeros((3, m), dtype=np.bool_)
         self.num_winches = robot.num_winches
@@ -309,6 +311,7 @@ class PoseController:
             self._x_velocity[:] = state.linear_velocity_in_world
             self._x_omega[:] = state.angular_velocity_in_world
             self._buf.speeds[:] = state.wire_speeds
+            self._buf.paid_out[:] = state.wire_lengths
             self._x_ref_position[:] = reference.position
             self._x_ref_rotation[:] = reference.rotation
             self._x_ref_velocity[:] = reference.linear_velocity
@@ -318,7 +321,8 @@ class PoseController:
         except ValueError as e:
             raise ConfigError(
                 f"state / reference arrays of the wrong shape (position 3, quat_xyzw 4, "
-                f"velocities 3, wire_speeds {self._buf.num_winches}, rotation 3x3): {e}"
+                f"velocities 3, wire_speeds and wire_lengths {self._buf.num_winches}, "
+                f"rotation 3x3): {e}"
             ) from e
         t0 = time.perf_counter()
         if self._compiled:
@@ -453,13 +457,16 @@ class DirectTensionController:
         self._targets[:] = f
         try:
             self._buf.speeds[:] = state.wire_speeds
+            self._buf.paid_out[:] = state.wire_lengths
         except ValueError as e:
             raise ConfigError(
-                f"wire_speeds must have {self._buf.num_winches} entries [m/s]: {e}"
+                f"wire_speeds [m/s] and wire_lengths [m] must have {self._buf.num_winches} "
+                f"entries: {e}"
             ) from e
         if ck.direct_tension_kernel(*self._args) != 0:
             raise ConfigError(
-                f"tension targets must be {m} finite numbers [N] and wire speeds finite, "
+                f"tension targets must be {m} finite numbers [N] and wire speeds and lengths "
+                f"finite, "
                 f"got {f!r}, wire speeds {np.asarray(state.wire_speeds).tolist()}"
             )
         return self.publish()

@@ -30,7 +30,8 @@ C-contiguous unless said otherwise)::
   (4, normalised here), linear (3) [m/s] and angular velocity (3) [rad/s] in
   world; reference position (3), rotation (9, row-major body -> world), linear
   and angular velocity (3 + 3), linear and angular acceleration (3 + 3) [m/s^2,
-  rad/s^2]; then the measured wire speed of every winch (n) [m/s].
+  rad/s^2]; then the measured wire speed of every winch (n) [m/s], then its
+  measured paid-out length (n) [m] (the drum radius of eq. 3).
 - ``memory`` (6 + m,) state kept between ticks: the PID integral (6) [m s,
   rad s], then the QP's working set (m; -1.0 on f_min, +1.0 on f_max, 0.0 free).
 - ``out`` (:data:`NUM_OUT`,) written: pose error (6) [m, rad], feedback
@@ -41,7 +42,8 @@ C-contiguous unless said otherwise)::
 - ``wire_out`` (:data:`NUM_WIRE_OUT`, m) written by row: ``W`` (rows 0-5, paper
   eq. 1), reference wire speeds ``-W^T xi_ref`` [m/s], reference wire
   accelerations [m/s^2], measured wire speeds [m/s], reference tensions
-  ``f_ref`` [N] (also the QP's warm start), ``f_final`` [N], currents [A].
+  ``f_ref`` [N] (also the QP's warm start), ``f_final`` [N], currents [A],
+  measured paid-out lengths [m].
 - ``flags`` (3, m) bool written by row: on f_min, on f_max, current clamped.
 - ``targets`` (m,) direct tension targets [N]; ``work``
   (:func:`~cubix_mission.tension.qp_work_size` (m),) scratch.
@@ -124,7 +126,7 @@ I_REF_OMEGA = 28
 I_REF_ACCELERATION = 31
 I_REF_ALPHA = 34
 I_WIRE_SPEEDS = 37
-NUM_INPUTS = 37  #: plus one wire speed per winch
+NUM_INPUTS = 37  #: plus one wire speed and one paid-out length per winch
 
 # -- memory offsets ----------------------------------------------------------------------------
 M_INTEGRAL = 0
@@ -151,7 +153,8 @@ W_SPEED = 8
 W_TENSION_REF = 9
 W_TENSION_FINAL = 10
 W_CURRENT = 11
-NUM_WIRE_OUT = 12
+W_PAID_OUT = 12
+NUM_WIRE_OUT = 13
 
 # -- flags rows --------------------------------------------------------------------------------
 F_LOW = 0
@@ -172,15 +175,17 @@ def log_so3_kernel(R, out):
 
 @njit(cache=True)
 def _gather_speeds(wires, inputs, wire_out):
-    n = inputs.shape[0] - I_WIRE_SPEEDS
+    n = (inputs.shape[0] - I_WIRE_SPEEDS) // 2
     for i in range(wires.shape[1]):
         k = int(wires[R_WINCH, i])
         if k < 0 or k >= n:
             return False
         v = inputs[I_WIRE_SPEEDS + k]
-        if not math.isfinite(v):
+        paid = inputs[I_WIRE_SPEEDS + n + k]
+        if not (math.isfinite(v) and math.isfinite(paid)):
             return False
         wire_out[W_SPEED, i] = v
+        wire_out[W_PAID_OUT, i] = paid
     return True
 
 
@@ -314,8 +319,15 @@ def _winch_currents(params, wire_out, flags):
         wire_out[W_ACCELERATION_REF],
         wire_out[W_RATE_REF],
         wire_out[W_TENSION_FINAL],
+        wire_out[W_PAID_OUT],
     )
-    currents_from_tensions(winch, wire_out[W_TENSION_FINAL], wire_out[W_CURRENT], flags[F_CLAMPED])
+    currents_from_tensions(
+        winch,
+        wire_out[W_TENSION_FINAL],
+        wire_out[W_CURRENT],
+        flags[F_CLAMPED],
+        wire_out[W_PAID_OUT],
+    )
 
 
 @njit(cache=True)
@@ -391,7 +403,8 @@ def direct_tension_kernel(params, wires, inputs, targets, wire_out, flags):
     """Direct tension tick: targets clipped to ``[f_min, f_max]`` into
     ``wire_out[W_TENSION_REF]``, friction compensation from the measured wire speeds
     (no inertia term: no reference acceleration), damping about zero wire speed,
-    eq. 3 currents with clamp flags. Only the wire speeds of ``inputs`` are read.
+    eq. 3 currents with clamp flags. Only the wire speeds and paid-out lengths of
+    ``inputs`` are read.
     Returns 0 or :data:`BAD_INPUT`."""
     if not _gather_speeds(wires, inputs, wire_out):
         return BAD_INPUT

@@ -42,6 +42,10 @@ class WinchParams:
         current_limit: motor driver current limit [A].
         winding_resistance: motor terminal resistance [Ohm].
         supply_voltage: effective voltage available at the motor [V].
+        drum_radius_growth: ``c`` [m^2 per m of wound wire] of the layered drum,
+            ``r(w) = sqrt(r^2 + c w)`` with ``w`` the wound wire (0: a constant radius);
+            ``c = d^2 / (pi b eta)`` for a wire of diameter ``d`` wound on a drum ``b``
+            wide, turns packed with ``eta`` (:meth:`radius_at`).
     """
 
     max_continuous_tension: float
@@ -59,10 +63,19 @@ class WinchParams:
     current_limit: float
     winding_resistance: float
     supply_voltage: float
+    drum_radius_growth: float = 0.0
+
+    def radius_at(self, paid_out: float | np.ndarray) -> float | np.ndarray:
+        """Drum radius [m] with ``paid_out`` [m] of the wire off the drum: the wire
+        still wound, ``w = wire_capacity - paid_out``, lies in layers,
+        ``r = sqrt(drum_radius^2 + drum_radius_growth w)``."""
+        wound = np.maximum(self.wire_capacity - np.asarray(paid_out, dtype=float), 0.0)
+        return np.sqrt(self.drum_radius**2 + self.drum_radius_growth * wound)
 
     @property
     def amps_per_newton(self) -> float:
-        """Paper eq. 3 factor ``r / (mu_p mu_G G K_t)`` [A/N]."""
+        """Paper eq. 3 factor ``r / (mu_p mu_G G K_t)`` [A/N] at the bare drum radius
+        (the whole wire paid out; :meth:`radius_at` scales it on a fuller drum)."""
         return self.drum_radius / (
             self.efficiency_pulley * self.efficiency_gear * self.gear_ratio * self.torque_constant
         )
@@ -221,7 +234,12 @@ def robot_from_document(doc: YamlDocument, problems: ProblemList | None = None) 
             )
 
     winch = _read_dataclass(
-        r, "winch", WinchParams, positive=True, fractions=("efficiency_pulley", "efficiency_gear")
+        r,
+        "winch",
+        WinchParams,
+        positive=True,
+        fractions=("efficiency_pulley", "efficiency_gear"),
+        zero_ok=("drum_radius_growth",),
     )
     wire = _read_dataclass(r, "wire", WireParams, positive=True)
 
@@ -283,7 +301,7 @@ def _placeholder() -> Robot:
     )
 
 
-def _read_dataclass(r: Reader, key: str, cls, *, positive: bool, fractions=()):
+def _read_dataclass(r: Reader, key: str, cls, *, positive: bool, fractions=(), zero_ok=()):
     """Every field of ``cls`` from the required section ``key``: the robot's numbers live
     in its YAML only (a missing one is an error naming it, never a silent default)."""
     section = r.section(key)
@@ -295,6 +313,8 @@ def _read_dataclass(r: Reader, key: str, cls, *, positive: bool, fractions=()):
             values[f.name] = section.string(f.name)
         elif f.name in fractions:
             values[f.name] = section.number(f.name, lo=0.0, lo_open=True, hi=1.0)
+        elif f.name in zero_ok:
+            values[f.name] = section.number(f.name, lo=0.0)
         else:
             values[f.name] = section.number(f.name, lo=0.0, lo_open=positive)
     section.finish()

@@ -19,7 +19,19 @@ rest. The motor current is then paper eq. 3::
 
     i = r / (mu_p mu_G G K_t) * f_final
 
-clamped to the driver's current limit, and the clamp is reported.
+clamped to the driver's current limit, and the clamp is reported. On a layered
+drum (:attr:`WinchParams.drum_radius_growth`) ``r`` is the radius at the wire's
+paid-out length, ``r(p) = sqrt(r_0^2 + c (C - p))``, and the reflected inertia
+scales with ``(r_0 / r)^2``; without the law an amp pulls ``r / r_0`` (up to 1.32)
+times less than eq. 3 with the bare radius says.
+
+**Encoders.** The motor encoders count motor turns; the firmware turns them into
+wire with the bare radius, ``E = r_0 theta / G``. On the layered drum a turn pays
+out ``r / r_0`` times more, so the reading is
+``E(p) = (2 r_0 / c) (sqrt(r_0^2 + c C) - sqrt(r_0^2 + c (C - p)))`` (zero with the
+whole wire wound). :func:`paid_out_from_encoder` inverts it (lengths and rates, in
+place) with the description's law, as the backend's driver does before it
+reports :class:`~cubix_mission.interfaces.RobotState`.
 
 **Compiled functions** (numba, arrays and scalars only, callable from other
 ``@njit`` code, see :mod:`cubix_mission.control_kernels`). ``winch_params`` is a
@@ -30,8 +42,14 @@ limit [A], and two 0/1 switches (inertia term, friction terms).
 
 - ``compensate_tensions(winch_params, f_ref, wire_speeds, wire_accelerations_ref,
   wire_speeds_ref, f_final)``: all (m,), writes ``f_final`` [N].
-- ``currents_from_tensions(winch_params, f_final, currents, clamped)``: writes
-  the clamped eq. 3 currents [A] and the (m,) bool clamp flags.
+- ``currents_from_tensions(winch_params, f_final, currents, clamped, paid_out)``:
+  writes the clamped eq. 3 currents [A] at each wire's drum radius and the (m,)
+  bool clamp flags.
+- ``paid_out_from_encoder(lengths, rates, radius, growth, capacity)``: encoder
+  readings -> paid-out lengths [m] and rates [m/s], in place.
+
+Both winch kernels take ``paid_out`` (m,), the wires' paid-out lengths [m] (the
+drum radius, ``WP_RADIUS``, ``WP_GROWTH``, ``WP_CAPACITY``).
 """
 
 from __future__ import annotations
@@ -52,6 +70,8 @@ __all__ = [
     "compensate_tensions",
     "currents_from_tensions",
     "winch_params_from",
+    "paid_out_from_encoder",
+    "radius_ratio",
 ]
 
 Array = NDArray[np.float64]
@@ -66,7 +86,10 @@ WP_AMPS_PER_NEWTON = 5  #: eq. 3 factor [A/N]
 WP_CURRENT_LIMIT = 6  #: [A]
 WP_USE_INERTIA = 7  #: 1.0 applies the inertia term
 WP_USE_FRICTION = 8  #: 1.0 applies the friction terms
-NUM_WINCH_PARAMS = 9
+WP_RADIUS = 9  #: bare drum radius r_0 [m]
+WP_GROWTH = 10  #: drum-radius growth c [m^2/m] (0: constant radius)
+WP_CAPACITY = 11  #: wire on the drum C [m]
+NUM_WINCH_PARAMS = 12
 
 
 def current_from_tension(winch: WinchParams, tension: float | Array) -> float | Array:
@@ -98,15 +121,45 @@ def winch_params_from(
     out[WP_CURRENT_LIMIT] = winch.current_limit
     out[WP_USE_INERTIA] = float(inertia)
     out[WP_USE_FRICTION] = float(friction)
+    out[WP_RADIUS] = winch.drum_radius
+    out[WP_GROWTH] = winch.drum_radius_growth
+    out[WP_CAPACITY] = winch.wire_capacity
     return out
 
 
 @njit(cache=True)
+def radius_ratio(winch_params, paid_out):
+    """``r / r_0`` [-] of a drum with ``paid_out`` [m] of its wire off (1: constant radius)."""
+    c = winch_params[WP_GROWTH]
+    if c == 0.0:
+        return 1.0
+    r0 = winch_params[WP_RADIUS]
+    wound = max(winch_params[WP_CAPACITY] - paid_out, 0.0)
+    return math.sqrt(1.0 + c * wound / (r0 * r0))
+
+
+@njit(cache=True)
+def paid_out_from_encoder(lengths, rates, radius, growth, capacity):
+    """Encoder readings (motor turns times the bare ``radius``) -> paid-out lengths [m]
+    and rates [m/s], in place, on a drum whose radius grows by ``growth`` [m^2/m] per
+    wound metre (module docstring; nothing changes with ``growth`` 0)."""
+    if growth == 0.0:
+        return
+    r0 = radius
+    full = math.sqrt(r0 * r0 + growth * capacity)
+    for i in range(lengths.shape[0]):
+        root = max(full - 0.5 * growth * lengths[i] / r0, r0)  # sqrt(r0^2 + c w)
+        wound = (root * root - r0 * r0) / growth
+        lengths[i] = capacity - wound
+        rates[i] *= root / r0
+
+
+@njit(cache=True)
 def compensate_tensions(
-    winch_params, f_ref, wire_speeds, wire_accelerations_ref, wire_speeds_ref, f_final
+    winch_params, f_ref, wire_speeds, wire_accelerations_ref, wire_speeds_ref, f_final, paid_out
 ):
     """``f_final = f_ref - m_eq l_ddot_ref - F_c tanh(l_dot / v_eps) - b l_dot
-    + damping (l_dot - l_dot_ref)`` [N], all (m,)."""
+    + damping (l_dot - l_dot_ref)`` [N], all (m,); ``m_eq`` at each drum's radius."""
     m_eq = winch_params[WP_INERTIA] if winch_params[WP_USE_INERTIA] != 0.0 else 0.0
     use_friction = winch_params[WP_USE_FRICTION] != 0.0
     fc = winch_params[WP_COULOMB]
@@ -115,7 +168,8 @@ def compensate_tensions(
     damping = winch_params[WP_DAMPING]
     for i in range(f_ref.shape[0]):
         v = wire_speeds[i]
-        f = f_ref[i] - m_eq * wire_accelerations_ref[i]
+        ratio = radius_ratio(winch_params, paid_out[i])
+        f = f_ref[i] - m_eq / (ratio * ratio) * wire_accelerations_ref[i]
         if use_friction:
             f -= fc * math.tanh(v / v_eps) + b * v
         # Drum damping about the reference wire speed: a slack wire whose drum races
@@ -126,12 +180,13 @@ def compensate_tensions(
 
 
 @njit(cache=True)
-def currents_from_tensions(winch_params, f_final, currents, clamped):
-    """Eq. 3 currents [A] of ``f_final`` [N], clamped to +-limit, with (m,) clamp flags."""
+def currents_from_tensions(winch_params, f_final, currents, clamped, paid_out):
+    """Eq. 3 currents [A] of ``f_final`` [N] at each drum's radius (``paid_out`` [m]),
+    clamped to +-limit, with (m,) clamp flags."""
     k = winch_params[WP_AMPS_PER_NEWTON]
     lim = winch_params[WP_CURRENT_LIMIT]
     for i in range(f_final.shape[0]):
-        c = k * f_final[i]
+        c = k * radius_ratio(winch_params, paid_out[i]) * f_final[i]
         clamped[i] = abs(c) > lim
         currents[i] = min(max(c, -lim), lim)
 
@@ -181,6 +236,7 @@ class WinchCompensator:
         self.currents = np.zeros(num_wires)
         self.clamped = np.zeros(num_wires, dtype=bool)
         self._zeros = np.zeros(num_wires)
+        self._all_paid_out = np.full(num_wires, winch.wire_capacity)  # the bare drum
 
     @property
     def damping(self) -> float:
@@ -219,10 +275,12 @@ class WinchCompensator:
         wire_speeds: Array,
         wire_accelerations_ref: Array | None,
         wire_speeds_ref: Array | None = None,
+        paid_out: Array | None = None,
     ) -> Array:
         """``f_final`` [N] (stored in :attr:`final`) from the reference tensions [N],
         measured wire speeds [m/s], reference wire accelerations [m/s^2] (None: no
-        inertia term) and reference wire speeds [m/s] (None: zero)."""
+        inertia term), reference wire speeds [m/s] (None: zero) and paid-out lengths
+        [m] (None: the whole wire, the bare drum)."""
         compensate_tensions(
             self.params,
             self._vector(f_ref),
@@ -230,11 +288,22 @@ class WinchCompensator:
             self._vector(wire_accelerations_ref),
             self._vector(wire_speeds_ref),
             self.final,
+            self._paid_out(paid_out),
         )
         return self.final
 
-    def currents_from(self, f_final: Array) -> Array:
-        """Eq. 3 currents [A] clamped to +-current_limit (stored in :attr:`currents`,
-        clamp flags in :attr:`clamped`)."""
-        currents_from_tensions(self.params, self._vector(f_final), self.currents, self.clamped)
+    def currents_from(self, f_final: Array, paid_out: Array | None = None) -> Array:
+        """Eq. 3 currents [A] at the drum radius of ``paid_out`` [m] (None: the bare
+        drum) clamped to +-current_limit (stored in :attr:`currents`, clamp flags in
+        :attr:`clamped`)."""
+        currents_from_tensions(
+            self.params,
+            self._vector(f_final),
+            self.currents,
+            self.clamped,
+            self._paid_out(paid_out),
+        )
         return self.currents
+
+    def _paid_out(self, paid_out: Array | None) -> Array:
+        return self._all_paid_out if paid_out is None else self._vector(paid_out)

@@ -66,6 +66,7 @@ from cubix_mission.mission.cycle import DONE, NEEDS_PYTHON, ODOMETRY_STALE, PHYS
 from cubix_mission.odometry_kernels import odometry_filter_estimate, odometry_filter_update
 from cubix_mission.tension import STATUS_FAILED, STATUS_OPTIMAL
 from cubix_mission.trajectory_kernel import sample_trajectory
+from cubix_mission.winch import paid_out_from_encoder
 from sim.physics_kernel import physics_step
 from sim.sensors import current_measure, encoder_measure, odometry_deliver, odometry_sample
 from sim.winches import (
@@ -75,6 +76,9 @@ from sim.winches import (
     FLAG_VOLTAGE_LIMITED,
     IO_COMMANDED,
     IO_CURRENT,
+    P_CAPACITY,
+    P_MODEL_GROWTH,
+    P_RADIUS,
     PAYOUT,
     encoder_lengths_in_place,
 )
@@ -144,6 +148,7 @@ def control_cycle(  # noqa: PLR0913
                 inputs[ck.I_REF_POSITION + i] = reference[i]
             for i in range(w):
                 inputs[ck.I_WIRE_SPEEDS + i] = rates[i]
+                inputs[ck.I_WIRE_SPEEDS + w + i] = lengths[i]
             code = ck.pose_control_kernel(
                 pose[0], pose[1], pose[2], pose[3], pose[4], pose[5], pose[6], pose[7]
             )
@@ -161,6 +166,7 @@ def control_cycle(  # noqa: PLR0913
             inputs = tension[2]
             for i in range(w):
                 inputs[ck.I_WIRE_SPEEDS + i] = rates[i]
+                inputs[ck.I_WIRE_SPEEDS + w + i] = lengths[i]
             code = ck.direct_tension_kernel(
                 tension[0], tension[1], tension[2], tension[3], tension[4], tension[5]
             )
@@ -211,6 +217,9 @@ def control_cycle(  # noqa: PLR0913
         encoder_lengths_in_place(paid_out, drum, phys[14])  # motor turns on a layered drum
         encoder_lengths_in_place(paid_out_previous, drum, phys[14])
         encoder_measure(paid_out, paid_out_previous, dt, encoder_resolution, lengths, rates)
+        # the driver turns motor turns into wire with the description's drum law
+        paid_out_from_encoder(lengths, rates, phys[14][P_RADIUS], phys[14][P_MODEL_GROWTH],
+                              phys[14][P_CAPACITY])  # fmt: skip
         current_measure(drum_io[IO_CURRENT], current_sigma, current_noise, current_cursor, currents)
         if events != 0:
             return k + 1, PHYSICS_EVENT, events

@@ -229,7 +229,10 @@ class Plant:
         diameter = world.robot.wire.diameter
         width = DRUM_WIDTH
         growth = diameter**2 / (math.pi * width * v["winch_layer_packing"])
-        drum[DRUM_RADIUS_GROWTH] = np.where(v["winch_drum_growth"] >= 0.5, growth, 0.0)
+        # off: the drum the description states (its law, or a constant radius)
+        drum[DRUM_RADIUS_GROWTH] = np.where(
+            v["winch_drum_growth"] >= 0.5, growth, p.drum_radius_growth
+        )
         h = world.dt / world.substeps
         bandwidth = v["winch_current_bandwidth_hz"]
         drum[DRUM_CURRENT_ALPHA] = np.where(

@@ -35,8 +35,10 @@ from cubix_mission.mission.cycle import DONE, NOT_SUPPORTED, PHYSICS_EVENT
 from cubix_mission.odometry import OdometryFilter
 from cubix_mission.odometry_kernels import BODY_SIZE, compute_body_from_camera, filter_params
 from cubix_mission.spatial import invert_transform
+from cubix_mission.winch import paid_out_from_encoder
 from sim.control_cycle import control_cycle
 from sim.sensors import NOISE_PER_SAMPLE
+from sim.winches import P_CAPACITY, P_MODEL_GROWTH, P_RADIUS
 from sim.wires import SimError
 from sim.world import SimWorld
 
@@ -106,6 +108,10 @@ class SimRobot:
             self.filter.estimate_into(now, body)
         self._age = now - float(sample[0])
         self._lengths, self._rates = w.encoder_readings()
+        k = w.winches.kernel_params  # the driver's drum law (the description's)
+        paid_out_from_encoder(
+            self._lengths, self._rates, k[P_RADIUS], k[P_MODEL_GROWTH], k[P_CAPACITY]
+        )
         self._currents = w.current_sensor.measure(w.winches.currents)
         return self._state(now)
 

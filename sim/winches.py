@@ -95,12 +95,12 @@ FLAG_VOLTAGE_LIMITED, FLAG_STOP_REACHED = 0, 1
 #: entries of ``WinchBank.kernel_params``: ``K_t G / r`` [N/A at the wire], back-EMF current
 #: per wire speed [A s/m], ``V / R`` [A], current limit [A], ``mu_p mu_G``, Coulomb friction
 #: [N], viscous friction [N s/m], friction band [m/s], PAYOUT current [A], wire capacity [m],
-#: bare drum radius [m]
+#: bare drum radius [m], the firmware's drum-radius growth (the description's, [m^2/m])
 (
     P_FORCE_PER_AMP, P_EMF_PER_RATE, P_I_SUPPLY, P_CURRENT_LIMIT, P_EFFICIENCY,
-    P_COULOMB, P_VISCOUS, P_BAND, P_PAYOUT_CURRENT, P_CAPACITY, P_RADIUS,
-) = range(11)  # fmt: skip
-NUM_WINCH_PARAMS = 11
+    P_COULOMB, P_VISCOUS, P_BAND, P_PAYOUT_CURRENT, P_CAPACITY, P_RADIUS, P_MODEL_GROWTH,
+) = range(12)  # fmt: skip
+NUM_WINCH_PARAMS = 12
 
 
 @njit(cache=True)
@@ -121,6 +121,18 @@ def drum_radius_ratio(L0, drum, params, i):
 
 
 @njit(cache=True)
+def _firmware_radius_ratio(L0, drum, params, i):
+    """``r / r_0`` of drum ``i`` by the description's law (the firmware's eq. 3 for the
+    PAYOUT back-tension; 1 for a constant-radius description)."""
+    c = params[P_MODEL_GROWTH]
+    if c == 0.0:
+        return 1.0
+    r0 = params[P_RADIUS]
+    wound = max(params[P_CAPACITY] - (L0[i] + drum[DRUM_PAID_OFFSET, i]), 0.0)
+    return math.sqrt(1.0 + c * wound / (r0 * r0))
+
+
+@njit(cache=True)
 def encoder_lengths_in_place(paid, drum, params):
     """What the motor encoders read for paid-out lengths ``paid`` [m] (in place).
 
@@ -133,8 +145,9 @@ def encoder_lengths_in_place(paid, drum, params):
         E(p) = r_0 \\int_0^p \\frac{dp'}{r(C - p')}
              = \\frac{2 r_0}{c} \\left(\\sqrt{r_0^2 + c C} - \\sqrt{r_0^2 + c (C - p)}\\right)
 
-    (zero with the whole wire paid out, as the encoders are calibrated); unchanged
-    without growth.
+    (zero with nothing paid out, the whole wire wound, as the encoders are calibrated);
+    unchanged without growth. The backend's driver reads them back into wire with the
+    description's law (:func:`cubix_mission.winch.paid_out_from_encoder`).
     """
     r0, capacity = params[P_RADIUS], params[P_CAPACITY]
     for i in range(paid.shape[0]):
@@ -187,7 +200,10 @@ def compute_drum_forces(L0_rate, modes, drum, io, flags, params, force, damping,
     for i in range(m):
         mode = modes[i]
         powered = mode in (CURRENT, PAYOUT)
-        target = params[P_PAYOUT_CURRENT] if mode == PAYOUT else io[IO_COMMANDED, i]
+        if mode == PAYOUT:
+            target = params[P_PAYOUT_CURRENT] * _firmware_radius_ratio(L0, drum, params, i)
+        else:
+            target = io[IO_COMMANDED, i]
         limit = params[P_CURRENT_LIMIT] * drum[DRUM_LIMIT_SCALE, i]
         target = min(max(target, -limit), limit)
         alpha = drum[DRUM_CURRENT_ALPHA, i]
@@ -284,6 +300,7 @@ class WinchBank:
         self.drum[DRUM_STRIBECK_SPEED] = 1.0
         self.drum[DRUM_CURRENT_ALPHA] = 1.0
         self.drum[DRUM_HOLD] = math.inf
+        self.drum[DRUM_RADIUS_GROWTH] = p.drum_radius_growth
         self.inertia = self.drum[DRUM_INERTIA]
         self.friction_scale = self.drum[DRUM_FRICTION_SCALE]
         self.efficiency_scale = self.drum[DRUM_EFFICIENCY_SCALE]
@@ -308,6 +325,7 @@ class WinchBank:
         k[P_BAND] = friction_band
         k[P_CAPACITY] = p.wire_capacity
         k[P_RADIUS] = p.drum_radius
+        k[P_MODEL_GROWTH] = nominal_params.drum_radius_growth
         self.payout_tension = PAYOUT_TENSION
 
     @property

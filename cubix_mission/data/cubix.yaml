@@ -51,6 +51,11 @@ winch:
   # current settles at the paper's 242 mm/s (see docs/robot.md).
   winding_resistance: 1.6         # assumption: Ohm
   supply_voltage: 22.51           # assumption: V effective at the motor
+  # The wire winds in layers on the 16 mm x 35 mm pulley [paper, Sec. II-B]: with
+  # w m still wound the radius is sqrt(r^2 + c w), c = d^2 / (pi b) for the 1 mm
+  # wire on the 35 mm wide drum, turn on turn: 8 mm bare, 10.6 mm full. Each amp
+  # pulls r/8mm less at the wire and a motor turn pays out more (docs/robot.md).
+  drum_radius_growth: 9.0946e-6   # m^2 per m of wound wire
 
 wire:
   material: vectran               # [paper]

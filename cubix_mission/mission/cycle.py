@@ -75,7 +75,7 @@ def _dummies(num_winches: int) -> tuple[tuple, tuple, tuple]:
     """Kernel arguments of the right types for a controller the mode does not use."""
     params = np.zeros(ck.NUM_PARAMS)
     wires = np.zeros((ck.NUM_WIRE_ROWS, 1))
-    inputs = np.zeros(ck.NUM_INPUTS + num_winches)
+    inputs = np.zeros(ck.NUM_INPUTS + 2 * num_winches)
     wire_out = np.zeros((ck.NUM_WIRE_OUT, 1))
     flags = np.zeros((3, 1), dtype=np.bool_)
     pose = (params, wires, inputs, np.zeros(7), np.zeros(ck.NUM_OUT), wire_out, flags,

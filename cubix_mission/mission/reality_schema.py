@@ -54,7 +54,7 @@ FIELDS: dict[str, tuple[str, float, float, str]] = {
     "winch_viscous_scale": ("-", 0.0, 5.0, "true viscous friction / described"),
     "winch_stiction_ratio": ("-", 1.0, 3.0, "static / Coulomb friction"),
     "winch_stribeck_speed": ("m/s", 1e-4, 0.1, "speed over which stiction fades"),
-    "winch_drum_growth": ("-", 0.0, 1.0, "1: the drum radius grows with the wound wire"),
+    "winch_drum_growth": ("-", 0.0, 1.0, "1: layered drum of the packing; 0: the described"),
     "winch_layer_packing": ("-", 0.5, 1.2, "layer packing (1: square, 1.15: hexagonal)"),
     "winch_current_bandwidth_hz": ("Hz", 10.0, math.inf, "current loop bandwidth (inf: ideal)"),
     "wire_stiffness_scale": ("-", 0.2, 3.0, "true EA / described EA"),

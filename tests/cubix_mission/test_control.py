@@ -28,6 +28,9 @@ from cubix_mission.tension import TensionStatus
 from cubix_mission.winch import WinchCompensator, current_from_tension, tension_from_current
 
 ROBOT = load_robot()
+#: every wire paid out: the bare drum, where eq. 3 has the description's 8 mm radius (the
+#: layered drum's law, which scales it with the wound wire, is tested in test_drum_law.py)
+BARE_DRUM = np.full(8, ROBOT.winch.wire_capacity)
 LAYOUT = frame_8wire_layout()
 
 
@@ -39,7 +42,7 @@ def state_at(position, rpy=(0, 0, 0), v=(0, 0, 0), w=(0, 0, 0), speeds=None):
         quat_xyzw=quat_xyzw_from_matrix(R),
         linear_velocity_in_world=np.asarray(v, float),
         angular_velocity_in_world=np.asarray(w, float),
-        wire_lengths=np.zeros(8),
+        wire_lengths=BARE_DRUM.copy(),
         wire_speeds=np.zeros(8) if speeds is None else speeds,
         winch_currents=np.zeros(8),
     )
@@ -198,7 +201,7 @@ def random_tick(rng, scale=1.0):
         quat_xyzw=quat_xyzw_from_matrix(R) * rng.uniform(0.5, 2.0),  # normalised inside
         linear_velocity_in_world=rng.normal(0, 0.1, 3),
         angular_velocity_in_world=rng.normal(0, 0.3, 3),
-        wire_lengths=np.zeros(8),
+        wire_lengths=BARE_DRUM.copy(),
         wire_speeds=rng.normal(0, 0.1, 8),
         winch_currents=np.zeros(8),
     )
@@ -346,7 +349,8 @@ def test_fused_kernel_is_callable_from_compiled_code():
     rng = np.random.default_rng(79)
     ticks = [random_tick(rng) for _ in range(30)]
     ctrl, twin = PoseController(ROBOT, LAYOUT), PoseController(ROBOT, LAYOUT)
-    inputs = np.zeros((30, ck.NUM_INPUTS + ROBOT.num_winches))
+    n = ROBOT.num_winches
+    inputs = np.zeros((30, ck.NUM_INPUTS + 2 * n))  # wire speeds, then paid-out lengths
     for k, (s, r) in enumerate(ticks):
         inputs[k, :13] = np.concatenate(
             [s.position_in_world, s.quat_xyzw, s.linear_velocity_in_world]
@@ -356,7 +360,8 @@ def test_fused_kernel_is_callable_from_compiled_code():
             [r.position, r.rotation.ravel(), r.linear_velocity, r.angular_velocity]
             + [r.linear_acceleration, r.angular_acceleration]
         )
-        inputs[k, 37:] = s.wire_speeds
+        inputs[k, 37 : 37 + n] = s.wire_speeds
+        inputs[k, 37 + n :] = s.wire_lengths
     currents = np.zeros((30, 8))
     params, wires, _, memory, out, wire_out, flags, work = ctrl.kernel_arrays
     assert _run_ticks(params, wires, inputs, memory, out, wire_out, flags, work, currents) == 30

@@ -37,10 +37,18 @@ FRAME = np.array(
 Driver = Callable[[SimWorld, int], None]
 
 
+def _robot():
+    """The shipped robot on the constant-radius drum the golden file was recorded with
+    (the description's layered-drum law, ``drum_radius_growth``, came later; its closed
+    forms are tested in tests/sim/test_reality.py and tests/cubix_mission/test_drum_law.py)."""
+    robot = load_robot("cubix")
+    return robot.with_overrides(winch=replace(robot.winch, drum_radius_growth=0.0))
+
+
 def _current_8wires() -> tuple[SimWorld, Driver, int]:
     """Suspended on 8 wires, all CURRENT with varying currents; fault scales; a gust;
     winch 3 switched to PAYOUT half way."""
-    world = SimWorld(load_robot("cubix"), Environment(), start_position=(0.05, -0.03, 0.5))
+    world = SimWorld(_robot(), Environment(), start_position=(0.05, -0.03, 0.5))
     for i in range(8):
         world.attach_wire(i, FRAME[i], slack=0.0 if i < 4 else -0.001)
     s = world.model_scale
@@ -66,7 +74,7 @@ def _current_8wires() -> tuple[SimWorld, Driver, int]:
 def _ground_drop_braked() -> tuple[SimWorld, Driver, int]:
     """Dropped tumbling onto the ground, all drums braked: impacts, friction, rest."""
     world = SimWorld(
-        load_robot("cubix"),
+        _robot(),
         Environment(),
         start_position=(0.3, -0.2, 0.6),
         start_rpy=(0.3, 0.2, 0.5),
@@ -76,7 +84,7 @@ def _ground_drop_braked() -> tuple[SimWorld, Driver, int]:
 
 def _ground_pull_slide() -> tuple[SimWorld, Driver, int]:
     """On the ground, two wires pull horizontally with 1.5 mu m g: Coulomb sliding."""
-    world = SimWorld(load_robot("cubix"), Environment())
+    world = SimWorld(_robot(), Environment())
     exits = world.wires.exit_points_in_world(world.rotation, world.position)
     for i in (4, 7):
         world.attach_wire(i, exits[i] + [3.0, 0.0, 0.0], slack=0.0)
@@ -93,7 +101,7 @@ def _ground_pull_slide() -> tuple[SimWorld, Driver, int]:
 def _slack_and_break() -> tuple[SimWorld, Driver, int]:
     """Two undamped braked wires caught after a 1 m fall (they break above 1000 N), a third
     one slack until it catches the body later."""
-    robot = load_robot("cubix")
+    robot = _robot()
     undamped = robot.with_overrides(wire=replace(robot.wire, axial_damping=0.0))
     world = SimWorld(undamped, Environment(), start_position=(0.0, 0.0, 3.0))
     exits = world.wires.exit_points_in_world(world.rotation, world.position)
@@ -105,7 +113,7 @@ def _slack_and_break() -> tuple[SimWorld, Driver, int]:
 
 def _end_stops() -> tuple[SimWorld, Driver, int]:
     """Free drums at full current: 0-3 pay out into the 5.3 m end, 4-7 wind in to 0."""
-    world = SimWorld(load_robot("cubix"), Environment(), initial_payout=5.2)
+    world = SimWorld(_robot(), Environment(), initial_payout=5.2)
     world.L0[4:] = 0.1
     world._L0_previous[4:] = 0.1
     world.set_winch_command(np.array([-3.0] * 4 + [3.0] * 4), np.full(8, CURRENT), 2.0)
@@ -114,7 +122,7 @@ def _end_stops() -> tuple[SimWorld, Driver, int]:
 
 def _payout_drag() -> tuple[SimWorld, Driver, int]:
     """A moving anchor drags wire 4 off a PAYOUT drum while the body rests on the ground."""
-    world = SimWorld(load_robot("cubix"), Environment())
+    world = SimWorld(_robot(), Environment())
     exit_point = world.wires.exit_points_in_world(world.rotation, world.position)[4]
     anchor = exit_point + np.array([1.0, 0.0, 0.0])
     world.attach_wire(4, anchor, slack=0.0)
@@ -136,7 +144,7 @@ def _platform_payload() -> tuple[SimWorld, Driver, int]:
         payloads=(Payload("box", np.array([0.0, 0.0, 0.5]), np.array([0.2, 0.2, 0.2]), 1.0),),
     )
     world = SimWorld(
-        load_robot("cubix"),
+        _robot(),
         env,
         start_position=(1.0, 0.0, 0.3 + 0.1 + 0.23 + 0.05),
         start_rpy=(0.02, -0.01, 0.1),

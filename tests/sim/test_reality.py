@@ -13,6 +13,7 @@ import pytest
 from cubix_mission.errors import MissionError
 from cubix_mission.interfaces import WinchMode
 from cubix_mission.mission.reality_schema import RealitySpec, load_reality_file
+from cubix_mission.winch import paid_out_from_encoder
 from sim import SimWorld
 from sim.reality import capstan_capacity, draw_plant, with_overrides
 from sim.winches import (
@@ -25,6 +26,9 @@ from sim.winches import (
     DRUM_STICTION,
     DRUM_STRIBECK_SPEED,
     DRUM_VISCOUS,
+    P_CAPACITY,
+    P_MODEL_GROWTH,
+    P_RADIUS,
     WinchBank,
 )
 from sim.wrap import WrapState
@@ -190,8 +194,12 @@ def test_a_wrapped_wire_holds_below_the_capstan_limit_and_slips_above(robot, cli
     assert slip["slip_length"] == pytest.approx(wrap.slip_length, rel=1e-9)
     assert wrap.state is WrapState.ANCHORED
     # the encoder reads the drum: the wire that slid round the pillar does not show
+    # (motor turns, read back into wire through the description's drum law as SimRobot does)
     paid_out = world.L0[tw.WINCH] + world.encoder_offsets[tw.WINCH]
-    assert world.encoder_readings()[0][tw.WINCH] == pytest.approx(paid_out, abs=1e-6)
+    lengths, rates = world.encoder_readings()
+    k = world.winches.kernel_params
+    paid_out_from_encoder(lengths, rates, k[P_RADIUS], k[P_MODEL_GROWTH], k[P_CAPACITY])
+    assert lengths[tw.WINCH] == pytest.approx(paid_out, abs=1e-6)
 
 
 def test_too_few_turns_slip_by_physics(robot):

@@ -1,4 +1,8 @@
-"""Modelled winches: stall tension (paper eq. 3), back-EMF speed limit, end of wire, modes."""
+"""Modelled winches: stall tension (paper eq. 3), back-EMF speed limit, end of wire, modes.
+
+These are the closed forms of a constant-radius drum: the shipped description's
+layered-drum law (``drum_radius_growth``) is switched off here, and tested in
+tests/sim/test_reality.py and tests/cubix_mission/test_drum_law.py."""
 
 from __future__ import annotations
 
@@ -13,6 +17,12 @@ from sim.winches import WinchBank
 from tests.sim.conftest import FRAME_CORNERS
 
 CURRENT, BRAKE, PAYOUT, OFF = (int(m) for m in WinchMode)
+
+
+@pytest.fixture(scope="module")
+def robot(robot):
+    """The shipped robot on a constant-radius drum (module docstring)."""
+    return robot.with_overrides(winch=replace(robot.winch, drum_radius_growth=0.0))
 
 
 def _command(currents, modes, payout_tension=2.0) -> WinchCommand:

@@ -1,0 +1,100 @@
+"""The controller's model of the layered drum (cubix_mission.winch, robot.WinchParams):
+the radius law against the wire's cross-section, eq. 3 and the reflected inertia at
+that radius, the encoder inversion against the closed form of what the motor turns
+read, and a stalled winch of the simulator pulling what the controller asked for."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cubix_mission.environment import Environment
+from cubix_mission.interfaces import WinchCommand, WinchMode
+from cubix_mission.robot import load_robot
+from cubix_mission.winch import WinchCompensator, paid_out_from_encoder
+from sim import SimRobot, SimWorld
+from tests.sim.conftest import FRAME_CORNERS
+
+ROBOT = load_robot()
+W = ROBOT.winch
+R0, C, CAP = W.drum_radius, W.drum_radius_growth, W.wire_capacity
+
+
+def test_the_shipped_law_is_the_wire_cross_section_on_the_35_mm_drum():
+    """Turn on turn, ``w`` m of wire of diameter ``d`` fill ``w d^2`` of a drum ``b`` wide:
+    ``pi (r^2 - r0^2) b = w d^2``, so ``c = d^2 / (pi b)``; 8 mm bare, 10.6 mm full."""
+    d, b = ROBOT.wire.diameter, 0.035  # paper Sec. II-B: the 16 mm x 35 mm pulley
+    assert d**2 / (math.pi * b) == pytest.approx(C, rel=1e-4)
+    paid = np.array([0.0, 1.0, 2.65, 5.3])
+    r = W.radius_at(paid)
+    wound = CAP - paid
+    np.testing.assert_allclose(math.pi * (r**2 - R0**2) * b, wound * d**2, rtol=1e-4)
+    assert r[-1] == R0  # the whole wire off the drum: the bare pulley
+    assert r[0] == pytest.approx(0.01059, abs=1e-5)
+    assert W.radius_at(CAP + 1.0) == R0  # never below the bare pulley
+
+
+@pytest.mark.parametrize("paid", [0.0, 0.7, 2.0, 4.0, CAP])
+def test_eq3_current_and_reflected_inertia_scale_with_the_radius(paid):
+    """``i = r(p) / (mu_p mu_G G K_t) f``: an amp pulls ``r0 / r`` of the bare drum's
+    tension; the rotor's inertia reflected to the wire, ``J / r^2``, falls as ``(r0/r)^2``."""
+    ratio = float(W.radius_at(paid)) / R0
+    comp = WinchCompensator(W, 3, friction=False)
+    f = np.array([10.0, 60.0, -400.0])
+    i = comp.currents_from(f, np.full(3, paid))
+    np.testing.assert_allclose(i[:2], W.amps_per_newton * ratio * f[:2], rtol=1e-12)
+    assert i[2] == -W.current_limit and comp.clamped.tolist() == [False, False, True]
+    a = np.array([1.0, 0.0, -1.0])  # reference wire accelerations [m/s^2]
+    f_final = comp.compensate(np.full(3, 50.0), np.zeros(3), a, None, np.full(3, paid))
+    np.testing.assert_allclose(f_final, 50.0 - W.inertia_at_wire / ratio**2 * a, rtol=1e-12)
+    bare = replace(W, drum_radius_growth=0.0)  # a constant-radius description: eq. 3 as is
+    np.testing.assert_allclose(
+        WinchCompensator(bare, 3, friction=False).currents_from(f[:2].tolist() + [0.0], [paid] * 3),
+        [bare.amps_per_newton * f[0], bare.amps_per_newton * f[1], 0.0],
+        rtol=1e-12,
+    )
+
+
+def test_encoder_inversion_recovers_paid_out_lengths_and_rates():
+    """The motor turns, read with the bare radius, are
+    ``E(p) = (2 r0/c)(sqrt(r0^2 + c C) - sqrt(r0^2 + c (C - p)))`` and ``dE/dt = (r0/r) dp/dt``;
+    the driver's inversion gives back ``p`` and ``dp/dt`` to rounding."""
+    p = np.linspace(0.0, CAP, 12)
+    dp = np.linspace(-0.3, 0.3, 12)
+    r = np.sqrt(R0**2 + C * (CAP - p))
+    lengths = (2 * R0 / C) * (math.sqrt(R0**2 + C * CAP) - r)
+    rates = R0 / r * dp
+    assert lengths[-1] == pytest.approx(4.56, abs=0.01)  # 5.3 m read as 4.56 m
+    paid_out_from_encoder(lengths, rates, R0, C, CAP)
+    np.testing.assert_allclose(lengths, p, atol=1e-12)
+    np.testing.assert_allclose(rates, dp, atol=1e-12)
+    same = np.array([1.0, 2.0]), np.array([0.1, -0.1])
+    paid_out_from_encoder(*same, R0, 0.0, CAP)  # a constant radius: the reading as is
+    assert same[0].tolist() == [1.0, 2.0] and same[1].tolist() == [0.1, -0.1]
+
+
+def test_a_stalled_winch_on_the_layered_drum_pulls_the_commanded_tension():
+    """Winch 0 stalled against the body hung in the 1 m frame (about 0.6 m paid out,
+    4.7 m wound: r = 10.1 mm). The current of eq. 3 at the paid-out length the backend
+    reads gives the tension asked for; the bare radius's current gives ``r0 / r`` of it."""
+    world = SimWorld(ROBOT, Environment(), start_position=(0.0, 0.0, 0.5))
+    for k in range(8):
+        world.attach_wire(k, FRAME_CORNERS[k], slack=0.0 if k < 4 else -0.001)
+    backend = SimRobot(world)
+    paid = backend.read().wire_lengths
+    np.testing.assert_allclose(paid, world.L0, atol=1e-6)  # encoders read back into wire
+    ratio = float(W.radius_at(paid[0])) / R0
+    assert 1.2 < ratio < 1.3
+    comp = WinchCompensator(W, 8, friction=False)
+    f = 40.0
+    for currents in (comp.currents_from(np.full(8, f), paid).copy(), W.amps_per_newton * f):
+        modes = np.array([int(WinchMode.CURRENT)] + [int(WinchMode.BRAKE)] * 7)
+        amps = np.r_[np.atleast_1d(currents)[0], np.zeros(7)]
+        backend.command(WinchCommand(amps, modes, 2.0))
+        world.sleep_until(world.now() + 1.5)
+        tension = world.truth()["tensions"][0]
+        expected = f if np.ndim(currents) else f / ratio
+        assert tension == pytest.approx(expected, rel=0.01)
