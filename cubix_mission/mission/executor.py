@@ -25,6 +25,7 @@ from typing import Any
 
 from cubix_mission.errors import CubixError
 from cubix_mission.interfaces import Clock, RobotBackend, WinchCommand
+from cubix_mission.mission.commands_queue import CommandQueue
 from cubix_mission.mission.context import ControlMode, Fault, RunContext, Site
 from cubix_mission.mission.cycle import (
     MODES,
@@ -36,6 +37,7 @@ from cubix_mission.mission.cycle import (
 from cubix_mission.mission.drones import DroneRuntime, create_drone_links
 from cubix_mission.mission.model import Mission, OnFailure, StepSpec
 from cubix_mission.mission.monitors import SafetyLimits, SafetyMonitors
+from cubix_mission.mission.pause import RunCommands
 from cubix_mission.mission.result import RunOutcome, RunResult
 from cubix_mission.mission.steps import ParallelStep, Step, StepFailure, StepStatus, build_step
 from cubix_mission.mission.steps.policy import attempts_of, timeout_message
@@ -113,6 +115,8 @@ class Executor:
         self._fatal: str | None = None
         self.observer = observer
         self._faults_seen = 0
+        #: operator commands (pause, resume, abort, safe stop): ``commands.queue.put``
+        self.commands = RunCommands(self.ctx, CommandQueue(), step_event=self._step_event)
 
     def request_stop(self, reason: str) -> None:
         """Ask the run to stop safely at the next tick (signal-handler safe)."""
@@ -208,6 +212,7 @@ class Executor:
                 rt.close()
             except Exception as e:  # noqa: BLE001 - the run is over; report, don't raise
                 log.error("closing drone %s: %s", rt.name, e)
+        self.commands.close()
         return RunResult(
             outcome,
             message,
@@ -236,7 +241,7 @@ class Executor:
                     "t_end": self.ctx.clock.now(),
                 }
             )
-            if status is StepStatus.SUCCEEDED or self.ctx.stop_requested:
+            if status is StepStatus.SUCCEEDED or self.ctx.stop_requested or self._fatal:
                 break
             if attempt < attempts:
                 self._step_event(spec, "retrying", message, attempt)
@@ -259,20 +264,30 @@ class Executor:
             return StepStatus.FAILED, str(e), t_begin
         deadline = t_begin + spec.timeout
         status = StepStatus.RUNNING
+        commands = self.commands
+        commands.begin(spec, attempt)
         while status is StepStatus.RUNNING:
+            failure = commands.service(step)  # pause, resume, abort, safe stop
+            if failure is not None:  # ends the run whatever the step's policy
+                self._fatal = self._fatal or f"step {spec.name} failed: {failure}"
+                step.message, status = failure, StepStatus.FAILED
+                break
             if ctx.stop_requested:
                 step.message = f"aborted: {ctx.stop_requested}"
                 status = StepStatus.FAILED
                 break
-            status = step.update(ctx)
-            fault = self._tick(step)
+            if not commands.paused:
+                status = step.update(ctx)
+            fault = self._tick(step)  # paused: the robot holds, every monitor runs
             if status is StepStatus.RUNNING and fault is not None:
                 step.message = fault.message
                 status = StepStatus.FAILED
-            if status is StepStatus.RUNNING and ctx.clock.now() > deadline:
+            late = ctx.clock.now() > deadline + commands.paused_time  # timeout: paused too
+            if status is StepStatus.RUNNING and not commands.paused and late:
                 step.message = timeout_message(spec)
                 ctx.fault("step_timeout", spec.name, step.message)
                 status = StepStatus.FAILED
+        commands.end()
         step.stop(ctx, status)
         label = "aborted" if ctx.stop_requested else status.value
         self._step_event(spec, label, step.message, attempt)

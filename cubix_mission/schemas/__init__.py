@@ -50,7 +50,7 @@ DRONE_TOPIC_PATTERN = re.compile(
     r"^/drone/([A-Za-z0-9_\-]+)/(" + "|".join(topics.DRONE_KINDS) + ")$"
 )
 
-_FLUSH_AT_ONCE = frozenset({topics.STEP, topics.FAULT})
+_FLUSH_AT_ONCE = frozenset({topics.STEP, topics.FAULT, topics.COMMAND})
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,7 @@ def _topic(
 
 
 _WRENCH = "about the body centre in world, [Fx, Fy, Fz, Mx, My, Mz] [N, N, N, N m, N m, N m]"
-_STEP_STATUS = ("started", "succeeded", "failed", "aborted", "retrying")
+_STEP_STATUS = ("started", "succeeded", "failed", "aborted", "retrying", "paused", "resumed")
 _SEVERITY = ("info", "warning", "error", "fatal")
 
 CUBIX_STATE = _topic(
@@ -199,6 +199,19 @@ MISSION_FAULT = _topic(
             "properties": {},
             "description": "free-form details (numbers in SI units, names say the unit)",
         },
+    },
+)
+
+MISSION_COMMAND = _topic(
+    "cubix_mission.MissionCommand",
+    "An operator command to the running mission (pause, resume, abort, safe stop), "
+    "accepted or refused, with where it came from.",
+    {
+        "command": _str("pause, resume, abort, safe_stop (anything else is refused)"),
+        "source": _str("where it came from: keyboard, live, mavlink"),
+        "accepted": _bool("the executor acted on it"),
+        "message": _str("what was done, or why it was refused"),
+        "step": _str("the step running when it was taken, empty if none"),
     },
 )
 
@@ -393,6 +406,7 @@ PROJECT_SCHEMAS: dict[str, tuple[str, Schema]] = {
     topics.CURRENT: (CUBIX_CURRENT["title"], CUBIX_CURRENT),
     topics.STEP: (MISSION_STEP["title"], MISSION_STEP),
     topics.FAULT: (MISSION_FAULT["title"], MISSION_FAULT),
+    topics.COMMAND: (MISSION_COMMAND["title"], MISSION_COMMAND),
     topics.CALIBRATION: (CUBIX_CALIBRATION["title"], CUBIX_CALIBRATION),
     topics.TRUTH: (SIM_TRUTH["title"], SIM_TRUTH),
     topics.EVENT: (SIM_EVENT["title"], SIM_EVENT),

@@ -14,6 +14,7 @@ __all__ = [
     "CURRENT",
     "STEP",
     "FAULT",
+    "COMMAND",
     "CALIBRATION",
     "TRUTH",
     "EVENT",
@@ -32,6 +33,7 @@ TENSION = "/cubix/tension"
 CURRENT = "/cubix/current"
 STEP = "/mission/step"
 FAULT = "/mission/fault"
+COMMAND = "/mission/command"
 CALIBRATION = "/cubix/calibration"
 TRUTH = "/sim/truth"
 EVENT = "/sim/event"

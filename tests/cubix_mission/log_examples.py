@@ -81,6 +81,14 @@ EXAMPLES = {
         "message": "w1 at f_max",
         "data": {"wire": "w1", "tension_N": 180.0},
     },
+    "/mission/command": {
+        "t": 3.2,
+        "command": "pause",
+        "source": "mavlink",
+        "accepted": True,
+        "message": "paused lift",
+        "step": "lift",
+    },
     "/cubix/calibration": {
         "t": 12.5,
         "step": "calibrate",

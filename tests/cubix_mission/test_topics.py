@@ -14,7 +14,7 @@ DOCS = Path(__file__).resolve().parents[2] / "docs" / "log-topics.md"
 def test_every_topic_constant_has_a_schema_and_is_documented():
     text = DOCS.read_text()
     names = [getattr(topics, n) for n in topics.__all__ if n.isupper() and n != "DRONE_KINDS"]
-    assert len(names) == 14
+    assert len(names) == 15
     for name in names:
         assert topic_definition(name) is not None, name
         assert f"`{name}`" in text, name

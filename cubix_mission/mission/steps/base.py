@@ -141,6 +141,12 @@ class Step(ABC):
         """Called once when the attempt ends (success, failure, timeout, abort) with
         its final status."""
 
+    def shift_time(self, dt: float) -> None:
+        """Move the attempt's time anchors ``dt`` [s] later: it was paused that long
+        (:mod:`cubix_mission.mission.pause`). A kind with anchors of its own (a
+        trajectory's start, a timer) extends this."""
+        self.t_start += dt
+
     def elapsed(self, ctx: RunContext) -> float:
         return ctx.clock.now() - self.t_start
 

@@ -223,6 +223,12 @@ class CalibrateAnchorsStep(Step):
         self._acc: list[tuple] = []
         ctx.set_pose_reference(self.traj.sample(t0), self.spec.name, self.traj)
 
+    def shift_time(self, dt: float) -> None:
+        super().shift_time(dt)
+        self.traj = self.traj.with_start_time(self.traj.start_time + dt)
+        self.t_sample += dt
+        self.t_done += dt
+
     def update(self, ctx: RunContext) -> StepStatus:
         now = ctx.clock.now()
         ctx.set_pose_reference(self.traj.sample(now), self.spec.name, self.traj)

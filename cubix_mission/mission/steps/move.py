@@ -134,6 +134,11 @@ class MoveStep(Step):
             ctx.pose_controller.reset()
         ctx.set_pose_reference(self.trajectory.sample(t0), self.spec.name, self.trajectory)
 
+    def shift_time(self, dt: float) -> None:
+        super().shift_time(dt)
+        self.trajectory = self.trajectory.with_start_time(self.trajectory.start_time + dt)
+        self.end_time += dt
+
     def update(self, ctx: RunContext) -> StepStatus:
         now = ctx.clock.now()
         ref = self.trajectory.sample(now)

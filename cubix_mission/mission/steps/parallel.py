@@ -133,6 +133,11 @@ class ParallelStep(Step):
             return None
         return self.fail(f"{spec.name}: {child.message}")
 
+    def shift_time(self, dt: float) -> None:
+        super().shift_time(dt)
+        for i in self._running:
+            self.children[i].shift_time(dt)
+
     def update(self, ctx: RunContext) -> StepStatus:
         now = ctx.clock.now()
         for i, c in enumerate(self.children):

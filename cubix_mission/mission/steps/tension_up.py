@@ -88,6 +88,11 @@ class TensionUpStep(Step):
     def stop(self, ctx: RunContext, status: StepStatus) -> None:
         ctx.set_tension_damping(self._saved_damping)
 
+    def shift_time(self, dt: float) -> None:
+        super().shift_time(dt)
+        if self._still_since is not None:
+            self._still_since += dt
+
     def update(self, ctx: RunContext) -> StepStatus:
         p = self.params
         speeds = np.abs(ctx.state.wire_speeds[self._winches])

@@ -121,6 +121,11 @@ class WaitForStep(Step):
             out["wire_speed"] = float(speeds.max(initial=0.0))
         return out
 
+    def shift_time(self, dt: float) -> None:
+        super().shift_time(dt)
+        if self._since is not None:
+            self._since += dt
+
     def update(self, ctx: RunContext) -> StepStatus:
         p = self.params
         errors = self.errors(ctx)
