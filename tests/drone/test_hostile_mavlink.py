@@ -241,12 +241,26 @@ def test_source_filter_drops_non_loopback_addresses():
 # -- the mission protocol -------------------------------------------------------------
 
 
-def _replies(sender: Sender, kind: str, duration: float) -> list:
-    out, deadline = [], time.monotonic() + duration
+def _replies(sender: Sender, kind: str, duration: float, want: int = 0) -> list:
+    """The replies of ``kind`` heard for ``duration`` [s]; with ``want``, until that many
+    arrived (at most 10 s: a loaded machine may be slow to answer) and ``duration`` more
+    for any surplus."""
+    out, start = [], time.monotonic()
+    deadline = start + duration
     while time.monotonic() < deadline:
         time.sleep(0.02)
         out += [x for x in messages(encoder(), sender.drain()) if x.get_type() == kind]
+        if len(out) < want and time.monotonic() < start + 10.0:
+            deadline = time.monotonic() + duration
     return out
+
+
+def _until(condition, timeout: float = 10.0) -> bool:
+    """Wait for ``condition()`` (the vehicle's thread handles what it received)."""
+    deadline = time.monotonic() + timeout
+    while not condition() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    return condition()
 
 
 def _item(mav, seq: int, z: float = 1.0) -> bytes:
@@ -257,7 +271,7 @@ def test_mission_count_65535_is_refused_no_space(vehicle):
     mav, sender = encoder(), Sender(vehicle.port)
     try:
         sender.send(pack(mav, mav.mission_count_encode(1, 1, 65535, 0)))
-        acks = _replies(sender, "MISSION_ACK", 0.3)
+        acks = _replies(sender, "MISSION_ACK", 0.3, want=1)
         assert [a.type for a in acks] == [m.MAV_MISSION_NO_SPACE]
         assert vehicle.mission._upload is None and vehicle.mission.items == []
         _alive(vehicle)
@@ -273,10 +287,11 @@ def test_mission_item_never_requested_is_ignored(vehicle):
         for seq in (5, 1, 65535, 1):  # never requested (0 is)
             sender.send(_item(mav, seq))
         sender.pace(lambda: vehicle.endpoint.datagrams)
-        assert vehicle.mission.ignored == 5 and len(vehicle.mission._upload["items"]) == 0
+        assert _until(lambda: vehicle.mission.ignored == 5)
+        assert len(vehicle.mission._upload["items"]) == 0
         sender.send(_item(mav, 0))
         sender.send(_item(mav, 1))
-        acks = _replies(sender, "MISSION_ACK", 0.3)
+        acks = _replies(sender, "MISSION_ACK", 0.3, want=1)
         assert [a.type for a in acks] == [m.MAV_MISSION_ACCEPTED]
         assert len(vehicle.mission.items) == 2
         _alive(vehicle)
@@ -290,7 +305,7 @@ def test_request_for_missing_item_gets_invalid_sequence(vehicle):
         for seq in (0, 1, 65535):
             sender.send(pack(mav, mav.mission_request_int_encode(1, 1, seq, 0)))
         sender.send(pack(mav, mav.mission_request_encode(1, 1, 3, 0)))
-        acks = _replies(sender, "MISSION_ACK", 0.3)
+        acks = _replies(sender, "MISSION_ACK", 0.3, want=4)
         assert [a.type for a in acks] == [m.MAV_MISSION_INVALID_SEQUENCE] * 4
         assert not _replies(sender, "MISSION_ITEM_INT", 0.05)
         _alive(vehicle)
