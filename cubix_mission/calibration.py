@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.optimize import least_squares
 
 from cubix_mission.errors import CubixError
 
@@ -287,6 +286,9 @@ def _fit_wire(name, exit_b, anchor0, P, R, e, stretch, known, noise_floor, max_u
 
     def jac(x):
         return _jacobian(split(x)[0], exit_b, P, R, stretch, with_offset)
+
+    # scipy.optimize costs about half a second to import: only a run that calibrates pays it
+    from scipy.optimize import least_squares
 
     try:
         sol = least_squares(fun, x0, jac=jac, loss="soft_l1", f_scale=3.0 * noise_floor)

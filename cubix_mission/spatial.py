@@ -40,9 +40,18 @@ def skew(v: ArrayLike) -> Array:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
+def _floats3x3(R: ArrayLike) -> list[list[float]]:
+    """The nine entries of a 3x3 matrix as Python floats (scalar arithmetic on them is
+    several times faster than indexing a small numpy array, with the same IEEE results)."""
+    rows = np.asarray(R, dtype=float).tolist()
+    if len(rows) != 3 or any(len(r) != 3 for r in rows):
+        raise ConfigError(f"a rotation matrix must be 3x3, got {np.shape(R)}")
+    return rows
+
+
 def matrix_from_rpy(rpy: ArrayLike) -> Array:
     """Rotation matrix ``Rz(yaw) Ry(pitch) Rx(roll)`` from ``rpy`` [rad]."""
-    roll, pitch, yaw = np.asarray(rpy, dtype=float)
+    roll, pitch, yaw = (float(v) for v in np.asarray(rpy, dtype=float).tolist())
     cr, sr = math.cos(roll), math.sin(roll)
     cp, sp = math.cos(pitch), math.sin(pitch)
     cy, sy = math.cos(yaw), math.sin(yaw)
@@ -57,20 +66,20 @@ def matrix_from_rpy(rpy: ArrayLike) -> Array:
 
 def rpy_from_matrix(R: ArrayLike) -> Array:
     """Inverse of :func:`matrix_from_rpy`; pitch in [-pi/2, pi/2] [rad]."""
-    R = np.asarray(R, dtype=float)
-    pitch = math.asin(max(-1.0, min(1.0, -R[2, 0])))
-    if abs(R[2, 0]) < 1.0 - 1e-12:
-        roll = math.atan2(R[2, 1], R[2, 2])
-        yaw = math.atan2(R[1, 0], R[0, 0])
+    (r00, r01, _), (r10, r11, _), (r20, r21, r22) = _floats3x3(R)
+    pitch = math.asin(max(-1.0, min(1.0, -r20)))
+    if abs(r20) < 1.0 - 1e-12:
+        roll = math.atan2(r21, r22)
+        yaw = math.atan2(r10, r00)
     else:  # gimbal lock: put everything into yaw
         roll = 0.0
-        yaw = math.atan2(-R[0, 1], R[1, 1])
+        yaw = math.atan2(-r01, r11)
     return np.array([roll, pitch, yaw])
 
 
 def matrix_from_quat_xyzw(q: ArrayLike) -> Array:
     """Rotation matrix from a quaternion in ``xyzw`` order (normalised here)."""
-    x, y, z, w = np.asarray(q, dtype=float)
+    x, y, z, w = np.asarray(q, dtype=float).tolist()
     n = math.sqrt(x * x + y * y + z * z + w * w)
     if n == 0.0 or not math.isfinite(n):
         raise ConfigError(f"quaternion must be finite and non-zero, got {q!r}")
@@ -86,23 +95,25 @@ def matrix_from_quat_xyzw(q: ArrayLike) -> Array:
 
 def quat_xyzw_from_matrix(R: ArrayLike) -> Array:
     """Unit quaternion ``xyzw`` with ``w >= 0`` from a rotation matrix."""
-    R = np.asarray(R, dtype=float)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = _floats3x3(R)
+    tr = r00 + r11 + r22
     if tr > 0.0:
         s = 2.0 * math.sqrt(tr + 1.0)
-        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, 0.25 * s]
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q = [(R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+        q = ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, 0.25 * s)
+    elif r00 > r11 and r00 > r22:
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = (0.25 * s, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)
+    elif r11 > r22:
+        s = 2.0 * math.sqrt(1.0 + r11 - r00 - r22)
+        q = ((r01 + r10) / s, 0.25 * s, (r12 + r21) / s, (r02 - r20) / s)
     else:
-        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s, (R[1, 0] - R[0, 1]) / s]
-    q = np.asarray(q)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0.0 else q
+        s = 2.0 * math.sqrt(1.0 + r22 - r00 - r11)
+        q = ((r02 + r20) / s, (r12 + r21) / s, 0.25 * s, (r10 - r01) / s)
+    x, y, z, w = q
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if w < 0.0:
+        n = -n
+    return np.array([x / n, y / n, z / n, w / n])
 
 
 def exp_so3(omega: ArrayLike) -> Array:

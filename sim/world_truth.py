@@ -64,9 +64,13 @@ class WorldTruthMixin:
         return self.encoders.measure(self.L0, self._L0_previous, self.dt)
 
     def truth(self) -> dict[str, Any]:
-        """Ground truth of this step as JSON-ready plain data (the ``/sim/truth`` topic)."""
+        """Ground truth of this step as JSON-ready plain data (the ``/sim/truth`` topic).
+
+        Built at the log's state rate (100 Hz): whole arrays go to lists at once, and a
+        hooked payload shares the body's rotation (its quaternion is the body's)."""
         wires = self.wires
-        x = self._x_now
+        x = self._x_now.tolist()
+        quat = quat_xyzw_from_matrix(self.rotation).tolist()
         payloads = {
             name: {
                 "position_in_world": box.position.tolist(),
@@ -76,31 +80,32 @@ class WorldTruthMixin:
             for name, box in self.payloads.items()
         }
         if self._hooked is not None:
-            T = self.payload_pose(self._hooked.name)
+            hook = self.rotation @ self._hooked.hook_offset_in_body + self.position
             payloads[self._hooked.name] = {
-                "position_in_world": T[:3, 3].tolist(),
-                "quat_xyzw": quat_xyzw_from_matrix(T[:3, :3]).tolist(),
+                "position_in_world": hook.tolist(),
+                "quat_xyzw": quat,
                 "hooked": True,
             }
-        exits = wires.exit_points_in_world(self.rotation, self.position)
+        attached = wires.attached.tolist()
+        anchors = wires.anchors_in_world.tolist()
+        exits = wires.exit_points_in_world(self.rotation, self.position).tolist()
         return {
             "t": self._now,
             "position_in_world": self.position.tolist(),
-            "quat_xyzw": quat_xyzw_from_matrix(self.rotation).tolist(),
-            "linear_velocity_in_world": x[:3].tolist(),
-            "angular_velocity_in_world": x[3:6].tolist(),
+            "quat_xyzw": quat,
+            "linear_velocity_in_world": x[:3],
+            "angular_velocity_in_world": x[3:6],
             "tensions": wires.tensions.tolist(),
             "unstretched_lengths": self.L0.tolist(),
-            "paid_out_rates": x[6:].tolist(),
+            "paid_out_rates": x[6:],
             "winch_currents": self.winches.currents.tolist(),
-            "winch_modes": [int(v) for v in self.winches.modes],
-            "attached": [bool(v) for v in wires.attached],
-            "broken": [bool(v) for v in wires.broken],
+            "winch_modes": self.winches.modes.tolist(),
+            "attached": attached,
+            "broken": wires.broken.tolist(),
             "anchors_in_world": [
-                wires.anchors_in_world[i].tolist() if wires.attached[i] else None
-                for i in range(self.num_winches)
+                a if on else None for a, on in zip(anchors, attached, strict=True)
             ],
-            "exit_points_in_world": exits.tolist(),
+            "exit_points_in_world": exits,
             "contact_forces": self._integrator.contact_normal_forces.tolist(),
             "payloads": payloads,
             **self._drone_truth_fields(),

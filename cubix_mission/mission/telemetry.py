@@ -53,7 +53,8 @@ def _xyz(v) -> dict:
 def truth_message(raw: dict) -> dict:
     """The simulator's truth dict in the ``/sim/truth`` schema (an unattached wire's
     anchor is reported at its exit point)."""
-    exits = raw["exit_points_in_world"]
+    exits = raw["exit_points_in_world"]  # lists of Python floats (``truth()``)
+    exit_points = [{"x": e[0], "y": e[1], "z": e[2]} for e in exits]
     return {
         "t": raw["t"],
         "position": raw["position_in_world"],
@@ -63,10 +64,10 @@ def truth_message(raw: dict) -> dict:
         "tensions": raw["tensions"],
         "unstretched_lengths": raw["unstretched_lengths"],
         "anchors": [
-            _xyz(a if a is not None else e)
-            for a, e in zip(raw["anchors_in_world"], exits, strict=True)
+            _xyz(a) if a is not None else e
+            for a, e in zip(raw["anchors_in_world"], exit_points, strict=True)
         ],
-        "exit_points": [_xyz(e) for e in exits],
+        "exit_points": exit_points,
         "attached": raw["attached"],
         "broken": raw["broken"],
         "payloads": [
