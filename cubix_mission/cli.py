@@ -31,6 +31,7 @@ from cubix_mission import __version__
 from cubix_mission.commands import subcommands
 from cubix_mission.errors import CubixError, LogError, MissionError, SafetyStop, SolverError
 from cubix_mission.live import add_live_arguments, live_fields, pace_real_time, with_live_view
+from cubix_mission.operator import OperatorInputs, add_operator_arguments
 from cubix_mission.plan_cli import add_plan_parser, run_plan
 from cubix_mission.review.report import add_review_parser, run_review
 from cubix_mission.run_summary import finished_event, print_summary
@@ -65,6 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     add_live_arguments(run)  # --live [PORT], --realtime
+    add_operator_arguments(run)  # --mavlink URL, --mavlink-sysid, --mavlink-key, --pause-limit
     run.add_argument(
         "--json",
         action="store_true",
@@ -342,11 +344,18 @@ def _run_mission(args, argv) -> int:
         backend=backend_name,
         mission_name=mission.name,
     )
+    inputs = OperatorInputs(args, human)  # --mavlink: a port that cannot be served is exit 2
     logger = with_live_view(RunLogger(path, metadata=metadata), args.live, human, mission)
-    logger.open()  # with --live, the server first: one that cannot start is exit 2
-    observer = _observer(args, mission)
     try:
-        result = _execute(args, mission, backend, world, logger, path, backend_name, observer)
+        logger.open()  # with --live, the server first: one that cannot start is exit 2
+    except BaseException:
+        inputs.close()
+        raise
+    observer = _observer(args, mission)
+    result = None
+    try:
+        run = (args, mission, backend, world, logger, path, backend_name, observer, inputs)
+        result = _execute(*run)
     except KeyboardInterrupt:
         message = "stopped at once (second interrupt): winches braked; log closed"
         print(message, file=sys.stderr)
@@ -359,6 +368,7 @@ def _run_mission(args, argv) -> int:
     finally:
         # nothing may interrupt closing the log
         _install_stop_handlers(signal.SIG_IGN)
+        inputs.close(None if result is None else result.outcome.value)
         try:
             logger.close()
         except OSError as e:
@@ -389,7 +399,7 @@ def _observer(args, mission):
     return None if args.quiet else TerminalProgress(mission, sys.stdout)
 
 
-def _execute(args, mission, backend, world, logger, path, backend_name, observer):
+def _execute(args, mission, backend, world, logger, path, backend_name, observer, inputs):
     """Build the executor, hand it the stop signals, run."""
     from cubix_mission.mission.drones import create_drone_links
     from cubix_mission.mission.executor import Executor
@@ -402,8 +412,9 @@ def _execute(args, mission, backend, world, logger, path, backend_name, observer
         site=world,
         telemetry=Telemetry.of_world(logger, mission, world),
         drones=create_drone_links(mission, world),
-        observer=observer,
+        observer=inputs.observer(observer),
     )
+    inputs.attach(executor, logger)  # keyboard, live /cubix/command, --mavlink
     pace_real_time(world, args.realtime)  # after the drone links, which may pace it too
     interrupts = {"n": 0}
 
@@ -426,6 +437,7 @@ def _execute(args, mission, backend, world, logger, path, backend_name, observer
             log=str(path),
             steps=len(mission.steps),
             **live_fields(logger),  # with --live: its URL
+            **inputs.fields(),  # with --mavlink: where it serves
         )
     elif not args.quiet:
         print(

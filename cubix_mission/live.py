@@ -146,6 +146,9 @@ class LiveView:
         name: the server name the client shows.
         drones: the mission's drone names (their topics are served from the start).
         message_backlog: messages queued per client before the oldest are dropped.
+        commands: clients may publish operator commands on ``/cubix/command``
+            (:class:`cubix_mission.live_commands.LiveCommands`); None: clients cannot
+            publish.
 
     Raises:
         ConfigError: a bad port or a host other than loopback.
@@ -159,6 +162,7 @@ class LiveView:
         name: str = "cubix-mission",
         drones: Sequence[str] = (),
         message_backlog: int = 1024,
+        commands: Any = None,
     ):
         if host not in _LOOPBACK_NAMES:
             raise _refuse_host(host)
@@ -166,6 +170,7 @@ class LiveView:
         self.name = name
         self.drones = tuple(drones)
         self.message_backlog = int(message_backlog)
+        self.commands = commands
         self.errors = 0  # failed sends
         self._extra: dict[str, Any] = {}  # topic -> TopicDefinition
         self._channels: dict[str, Any] = {}
@@ -191,6 +196,11 @@ class LiveView:
 
         self._foxglove, self._topic_definition = foxglove, topic_definition
         self._context = foxglove.Context()
+        publish = {}
+        if self.commands is not None:  # clients publish /cubix/command (JSON only)
+            from foxglove.websocket import Capability
+
+            publish = {"capabilities": [Capability.ClientPublish], "supported_encodings": ["json"]}
         try:
             self._server = foxglove.start_server(
                 name=self.name,
@@ -199,6 +209,7 @@ class LiveView:
                 context=self._context,
                 server_listener=_Listener(self),
                 message_backlog_size=self.message_backlog,
+                **publish,
             )
         except Exception as e:  # the SDK raises RuntimeError("FoxgloveError: ...")
             raise ConfigError(
@@ -347,6 +358,19 @@ class _Listener:
     def on_unsubscribe(self, client: Any, channel: Any) -> None:
         return None
 
+    # a client's channels: operator commands (cubix_mission.live_commands)
+    def on_client_advertise(self, client: Any, channel: Any) -> None:
+        if self.view.commands is not None:
+            self.view.commands.on_client_advertise(client, channel)
+
+    def on_client_unadvertise(self, client: Any, client_channel_id: int) -> None:
+        if self.view.commands is not None:
+            self.view.commands.on_client_unadvertise(client, client_channel_id)
+
+    def on_message_data(self, client: Any, client_channel_id: int, data: bytes) -> None:
+        if self.view.commands is not None:
+            self.view.commands.on_message_data(client, client_channel_id, data)
+
 
 class LiveLogger:
     """A run logger that also serves every message live: the ``RunLogger`` surface
@@ -433,7 +457,10 @@ def with_live_view(logger: Any, port: int | None, stream: Any = None, mission: A
         if stream is not None:
             print(f"live view: {url} (open it in Foxglove; docs/cli.md)", file=stream, flush=True)
 
-    return LiveLogger(logger, LiveView(port, name=name, drones=drones), on_start=announce)
+    from cubix_mission.live_commands import LiveCommands
+
+    view = LiveView(port, name=name, drones=drones, commands=LiveCommands())
+    return LiveLogger(logger, view, on_start=announce)
 
 
 def live_fields(logger: Any) -> dict[str, str]:
