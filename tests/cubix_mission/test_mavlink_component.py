@@ -239,3 +239,54 @@ def test_mavsdk_sees_the_run_and_safe_stops_it(tmp_path):
         gated.close()
         sdk.destroy()
         component.close()
+
+
+def test_run_mavlink_end_to_end_a_ground_station_pauses_and_resumes_the_cli_run(tmp_path):
+    """``cubix-mission run --mavlink udpin:127.0.0.1:PORT --realtime`` on the simulator (a
+    4.5 s lift): pymavlink pauses the lift for 0.5 s and resumes it; the log has both."""
+    import socket
+
+    from cubix_mission.cli import main
+    from cubix_mission.log import LogReader
+    from tests.conftest import short_mission_file
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    acks: list = []
+
+    def station():
+        deadline = time.monotonic() + 20.0
+        gcs = Gcs(port)
+        try:
+            while time.monotonic() < deadline and not any(
+                "lift_off started" in t for t in gcs.texts()
+            ):
+                gcs.mav.heartbeat_send(m.MAV_TYPE_GCS, m.MAV_AUTOPILOT_INVALID, 0, 0, 4)
+                gcs.quiet("STATUSTEXT", 0.1)
+            gcs.quiet("STATUSTEXT", 0.5)  # half a second into the lift
+            for param in (0, 1):
+                gcs.mav.command_long_send(1, 1, m.MAV_CMD_DO_PAUSE_CONTINUE, 0, param, *[0] * 6)
+                acks.append(gcs.recv("COMMAND_ACK", 3.0).result)
+                gcs.quiet("HEARTBEAT", 0.5)
+        finally:
+            gcs.close()
+
+    thread = threading.Thread(target=station, daemon=True)
+    thread.start()
+    log = tmp_path / "lift.mcap"
+    mission = short_mission_file(tmp_path)
+    code = main(["run", str(mission), "--log", str(log), "--quiet", "--realtime", "--mavlink",
+                 f"udpin:127.0.0.1:{port}"])  # fmt: skip
+    thread.join(10.0)
+    assert code == 0
+    assert acks == [m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_ACCEPTED]
+    reader = LogReader(log)
+    commands = [
+        (c["command"], c["source"], c["accepted"]) for _, c in reader.read_topic("/mission/command")
+    ]
+    assert commands == [("pause", "mavlink", True), ("resume", "mavlink", True)]
+    lift = [s for _, s in reader.read_topic("/mission/step") if s["name"] == "lift_off"]
+    assert [s["status"] for s in lift] == ["started", "paused", "resumed", "succeeded"]
+    paused = lift[2]["t"] - lift[1]["t"]
+    assert 0.4 < paused < 1.5
