@@ -260,6 +260,16 @@ class WrapFlight:
     def _facing(p: np.ndarray) -> float:
         return math.atan2(-float(p[1]), -float(p[0]))
 
+    def shift_time(self, dt: float) -> None:
+        """The flight was set aside ``dt`` [s] (the drone hovered: a paused mission): its
+        phase clock and last tick move on by ``dt``, so it goes on where it was. The
+        tags' last fix does not move: a drone that lost sight of them while hovering
+        is as blind as it is."""
+        if self._t_phase is not None:
+            self._t_phase += dt
+        if self._t_last is not None:
+            self._t_last += dt
+
     # ------------------------------------------------------------------ the loop
     @property
     def done(self) -> bool:

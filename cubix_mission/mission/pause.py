@@ -7,16 +7,19 @@ command and logs it on ``/mission/command``:
 - ``pause``: the step is no longer updated, the robot holds: under pose control the
   reference stays where it was sampled last, with zero velocity (the trajectory is
   set aside); under direct tension the tensions of that tick are held (the ramps are
-  set aside); braked drums stay braked. Every safety monitor keeps running (the
+  set aside); braked drums stay braked; a drone flying for the step (``deploy_anchor``,
+  ``release_anchor``, alone or in a ``parallel`` group) hovers where it is, its
+  flight set aside (:meth:`Step.pause`). Every safety monitor keeps running (the
   control cycle, the slow monitors, the telemetry go on). Refused while a drone
-  flies for the step (a drone step, alone or in a ``parallel`` group: the drone's
-  task cannot be frozen), when no step runs, or when already paused. On a simulated
+  takes off or lands (:meth:`Step.pause_refusal`), when no step runs, or when
+  already paused. On a simulated
   world (a :class:`~cubix_mission.interfaces.PacedClock`) the pause is paced at real
   time, so it lasts on the wall clock what it lasts in run time. ``/mission/step``
   gets a ``paused`` event.
 - ``resume``: the step goes on where it was: its time anchors (its start, its
-  trajectory's start, its ramps' ``t0``, its timers; :meth:`Step.shift_time`) and its
-  timeout move by the pause's length. ``/mission/step`` gets ``resumed``.
+  trajectory's start, its ramps' ``t0``, its timers, a drone's flight clocks;
+  :meth:`Step.resume`) and its timeout move by the pause's length; a hovering drone
+  takes up its flight again. ``/mission/step`` gets ``resumed``.
 - ``abort``: the operator's stop (as Ctrl-C): the step ends ``aborted``, the run
   safe-stops, outcome ``stopped`` (exit 130).
 - ``safe_stop``: the step fails, the run safe-stops whatever the step's policy,
@@ -38,8 +41,7 @@ import numpy as np
 from cubix_mission.interfaces import PacedClock
 from cubix_mission.mission.commands_queue import COMMANDS, Command, CommandQueue
 from cubix_mission.mission.context import ControlMode, RunContext
-from cubix_mission.mission.steps import ParallelStep, Step
-from cubix_mission.mission.steps.drone_step import DroneStep
+from cubix_mission.mission.steps import Step
 from cubix_mission.schemas import topics
 from cubix_mission.trajectory import Reference
 
@@ -52,17 +54,10 @@ DEFAULT_PAUSE_LIMIT = 60.0
 
 
 def pause_refusal(step: Step | None) -> str | None:
-    """Why ``step`` cannot be paused now, or None."""
+    """Why ``step`` cannot be paused now, or None (:meth:`Step.pause_refusal`)."""
     if step is None:
         return "no step is running"
-    if isinstance(step, DroneStep):
-        return f"step {step.spec.name} flies drone {step.params.drone}: its flight cannot be paused"
-    if isinstance(step, ParallelStep):
-        for i in sorted(getattr(step, "_running", ())):
-            why = pause_refusal(step.children[i])
-            if why is not None:
-                return why
-    return None
+    return step.pause_refusal()
 
 
 def _hold_reference(ref: Any) -> Reference:
@@ -186,6 +181,7 @@ class RunCommands:
         ctx = self.ctx
         self.paused_since = ctx.clock.now()
         self._saved = {"source": None, "ramps": {}}
+        step.pause(ctx)  # what the step drives beyond the references (drones hover)
         if ctx.mode is ControlMode.POSE and ctx.reference is not None:
             self._saved["source"] = ctx.reference_source
             ctx.reference_source = None
@@ -200,7 +196,7 @@ class RunCommands:
         ctx, saved = self.ctx, self._saved
         now = ctx.clock.now()
         held = now - self.paused_since
-        step.shift_time(held)
+        step.resume(ctx, held)
         source = saved.get("source")
         if source is not None and ctx.mode is ControlMode.POSE:
             ctx.reference_source = source.with_start_time(source.start_time + held)

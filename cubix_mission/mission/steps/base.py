@@ -147,6 +147,19 @@ class Step(ABC):
         trajectory's start, a timer) extends this."""
         self.t_start += dt
 
+    def pause_refusal(self) -> str | None:
+        """Why this attempt cannot be paused now, or None (it can)."""
+        return None
+
+    def pause(self, ctx: RunContext) -> None:  # noqa: B027 - optional hook
+        """The run pauses in this step. The executor holds the robot's references; a
+        kind that drives something else (a drone) holds it here."""
+
+    def resume(self, ctx: RunContext, dt: float) -> None:
+        """The run resumes after a pause of ``dt`` [s]: :meth:`shift_time`, and undo
+        what :meth:`pause` held."""
+        self.shift_time(dt)
+
     def elapsed(self, ctx: RunContext) -> float:
         return ctx.clock.now() - self.t_start
 

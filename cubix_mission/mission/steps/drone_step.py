@@ -71,6 +71,25 @@ class DroneStep(Step):
             return f"drone {rt.name}: link lost for {silent:.1f} s ({rec.state.message})"
         return None
 
+    # -- pause (cubix_mission.mission.pause) -------------------------------------------------
+    def pause(self, ctx: RunContext) -> None:
+        """The drone hovers where it is (its flight, if any, is set aside)."""
+        rt = ctx.drones.get(self.params.drone)
+        if rt is not None:
+            rt.pilot.fly(None)
+
+    def resume(self, ctx: RunContext, dt: float) -> None:
+        """The flight the step flies (``self.flight``) goes on where it was, its clocks
+        moved by the pause."""
+        super().resume(ctx, dt)
+        if getattr(self, "_silent_since", None) is not None:
+            self._silent_since += dt
+        flight = getattr(self, "flight", None)
+        rt = ctx.drones.get(self.params.drone)
+        if flight is not None and rt is not None:
+            flight.shift_time(dt)
+            rt.pilot.fly(flight)
+
 
 def tag_map(ctx: RunContext, pillar: str) -> TagMap:
     """The tag map of the mission's pillar ``pillar``."""

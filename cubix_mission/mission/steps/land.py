@@ -15,6 +15,9 @@ class LandStep(DroneStep):
     kind = "land"
     default_timeout = 30.0
 
+    def pause_refusal(self) -> str | None:
+        return f"step {self.spec.name}: a drone's landing cannot be paused"
+
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         rt = self.runtime(ctx)

@@ -138,6 +138,22 @@ class ParallelStep(Step):
         for i in self._running:
             self.children[i].shift_time(dt)
 
+    def pause_refusal(self) -> str | None:
+        for i in sorted(self._running):
+            why = self.children[i].pause_refusal()
+            if why is not None:
+                return why
+        return None
+
+    def pause(self, ctx: RunContext) -> None:
+        for i in sorted(self._running):
+            self.children[i].pause(ctx)
+
+    def resume(self, ctx: RunContext, dt: float) -> None:
+        Step.shift_time(self, dt)  # the group's own anchors; each child shifts its own
+        for i in sorted(self._running):
+            self.children[i].resume(ctx, dt)
+
     def update(self, ctx: RunContext) -> StepStatus:
         now = ctx.clock.now()
         for i, c in enumerate(self.children):

@@ -15,6 +15,9 @@ class TakeoffStep(DroneStep):
     kind = "takeoff"
     default_timeout = 20.0
 
+    def pause_refusal(self) -> str | None:
+        return f"step {self.spec.name}: a drone's takeoff cannot be paused"
+
     def start(self, ctx: RunContext) -> None:
         super().start(ctx)
         rt = self.runtime(ctx)

@@ -199,3 +199,53 @@ def test_refusals_are_answered_and_logged(tmp_path):
     late: list = []
     assert not ex.commands.queue.submit("pause", "test", lambda ok, m: late.append((ok, m)))
     assert late == [(False, "the run has ended")]
+
+
+def _fake_drones(backend, ex):
+    from types import SimpleNamespace
+
+    from .test_drone_steps import FakeDrone
+
+    for name in ("d_a", "d_b"):
+        drone = FakeDrone(name, backend)
+        drone.spec.guidance = ex.mission.drone(name).guidance
+        drone.pilot.estimator_for = lambda tags: SimpleNamespace(tag_map=tags, last_fix_t=-1e9)
+        ex.ctx.drones[name] = drone
+
+
+def test_a_paused_deploy_hovers_its_drones_and_resumes_their_flights(tmp_path):
+    from .helpers import DRONES
+    from .test_drone_steps import DEPLOYS
+
+    replies: list = []
+
+    def setup(backend, ex):
+        _fake_drones(backend, ex)
+        plan = [(0.3, "pause"), (0.8, "resume"), (1.2, "abort")]
+        commands_at(plan, follow=False, replies=replies)(backend, ex)
+
+    result, ev, _, ex = run(tmp_path, DEPLOYS, head=DRONES, setup=setup)
+    assert [(n, ok) for n, ok, _ in replies] == [("pause", True), ("resume", True), ("abort", True)]
+    assert result.outcome is RunOutcome.STOPPED
+    for name in ("d_a", "d_b"):
+        flown = ex.ctx.drones[name].flown  # what the pilot was told to fly
+        flight = flown[0]
+        assert flight is not None and flown[1:3] == [None, flight], name  # hover, resume
+        assert flown[3:] and not any(flown[3:])  # hover again: the step's end, the safe stop
+    assert [s for s, _ in ev.of("deploy_both")] == ["started", "paused", "resumed", "aborted"]
+
+
+def test_a_drone_taking_off_cannot_be_paused(tmp_path):
+    from .helpers import DRONES
+    from .test_drone_steps import DEPLOYS
+
+    replies: list = []
+
+    def setup(backend, ex):
+        _fake_drones(backend, ex)
+        commands_at([(0.1, "pause")], follow=False, replies=replies)(backend, ex)
+
+    end = "  - hold: {name: end, duration: 0.1, timeout: 0.001}\n"
+    steps = "  - takeoff: {name: up, drone: d_a}\n" + end + DEPLOYS
+    run(tmp_path, steps, head=DRONES, setup=setup)
+    assert replies == [("pause", False, "step up: a drone's takeoff cannot be paused")]
