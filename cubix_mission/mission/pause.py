@@ -206,8 +206,8 @@ class RunCommands:
             ctx.tension_ramps.update({w: replace(r, t0=r.t0 + held) for w, r in ramps.items()})
             ctx.advance_references(now)
         self.paused_time += held
+        self._unpace()  # before _saved goes: it holds the pacing to restore
         self.paused_since, self._saved = None, {}
-        self._unpace()
         return held
 
     def _pace(self) -> None:

@@ -139,3 +139,22 @@ def test_an_observer_that_raises_is_dropped_and_the_others_go_on():
     assert counting.ticks == 2 and len(observers.observers) == 1
     with pytest.raises(AttributeError):
         observers.missing  # noqa: B018 - not a forwarding proxy
+
+
+def test_bad_operator_options_are_refused_before_anything_runs(capsys):
+    from cubix_mission.cli import build_parser
+    from cubix_mission.errors import ConfigError
+    from cubix_mission.mavlink_component import MavlinkComponent
+
+    parser = build_parser()
+    for bad in (["--mavlink-sysid", "0"], ["--mavlink-sysid", "x"], ["--pause-limit", "-1"],
+                ["--pause-limit", "nan"]):  # fmt: skip
+        with pytest.raises(SystemExit) as e:
+            parser.parse_args(["run", "m.yaml", *bad])
+        assert e.value.code == 2
+    assert "must be" in capsys.readouterr().err
+    for url in ("udpin:0.0.0.0:14550", "udpout:192.168.1.5:14550", "tcp:127.0.0.1:5760"):
+        with pytest.raises(ConfigError):
+            MavlinkComponent(url)
+    with pytest.raises(ConfigError, match="1..255"):
+        MavlinkComponent("udpin:127.0.0.1:0", system_id=256)

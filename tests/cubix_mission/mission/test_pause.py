@@ -249,3 +249,25 @@ def test_a_drone_taking_off_cannot_be_paused(tmp_path):
     steps = "  - takeoff: {name: up, drone: d_a}\n" + end + DEPLOYS
     run(tmp_path, steps, head=DRONES, setup=setup)
     assert replies == [("pause", False, "step up: a drone's takeoff cannot be paused")]
+
+
+def test_a_pause_on_a_simulated_clock_is_paced_at_real_time(tmp_path):
+    """A world running as fast as it computes (pacing 0) is held to the wall clock while
+    paused, so the pause lasts on the wall clock what it lasts in run time."""
+    pacing: list = []
+
+    def setup(backend, ex):
+        backend.real_time_pacing = 0.0  # a PacedClock now
+        commands_at([(0.2, "pause"), (0.3, "resume")])(backend, ex)
+        inner = backend._script
+
+        def script(b, t):
+            inner(b, t)
+            pacing.append((t, b.real_time_pacing))
+
+        backend.script(script)
+
+    result, *_ = run(tmp_path, MOVE, head=FRAME, setup=setup, position=FRAME_START)
+    assert result.outcome is RunOutcome.SUCCEEDED
+    assert {p for t, p in pacing if 0.22 <= t <= 0.29} == {1.0}
+    assert {p for t, p in pacing if t < 0.19 or t > 0.32} == {0.0}
