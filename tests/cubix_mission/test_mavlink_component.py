@@ -8,6 +8,7 @@ commands are taken at known points. Clients: a bare pymavlink ground station
 
 from __future__ import annotations
 
+import json
 import math
 import threading
 import time
@@ -241,7 +242,7 @@ def test_mavsdk_sees_the_run_and_safe_stops_it(tmp_path):
         component.close()
 
 
-def test_run_mavlink_end_to_end_a_ground_station_pauses_and_resumes_the_cli_run(tmp_path):
+def test_run_mavlink_end_to_end_a_ground_station_pauses_and_resumes_the_cli_run(tmp_path, capsys):
     """``cubix-mission run --mavlink udpin:127.0.0.1:PORT --realtime`` on the simulator (a
     4.5 s lift): pymavlink pauses the lift for 0.5 s and resumes it; the log has both."""
     import socket
@@ -276,10 +277,15 @@ def test_run_mavlink_end_to_end_a_ground_station_pauses_and_resumes_the_cli_run(
     thread.start()
     log = tmp_path / "lift.mcap"
     mission = short_mission_file(tmp_path)
-    code = main(["run", str(mission), "--log", str(log), "--quiet", "--realtime", "--mavlink",
-                 f"udpin:127.0.0.1:{port}"])  # fmt: skip
+    code = main(["run", str(mission), "--log", str(log), "--json", "--realtime", "--mavlink",
+                 f"udpin:127.0.0.1:{port}", "--mavlink-sysid", "1"])  # fmt: skip
     thread.join(10.0)
     assert code == 0
+    events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert events[0]["event"] == "run_started"
+    assert (events[0]["mavlink"], events[0]["mavlink_sysid"]) == (f"udpin:127.0.0.1:{port}", 1)
+    steps = [(e["name"], e["status"]) for e in events if e["event"] == "step"]
+    assert ("lift_off", "paused") in steps and ("lift_off", "resumed") in steps
     assert acks == [m.MAV_RESULT_ACCEPTED, m.MAV_RESULT_ACCEPTED]
     reader = LogReader(log)
     commands = [
