@@ -327,6 +327,7 @@ def _winch_currents(params, wire_out, flags):
         wire_out[W_CURRENT],
         flags[F_CLAMPED],
         wire_out[W_PAID_OUT],
+        wire_out[W_SPEED],
     )
 
 

@@ -46,6 +46,9 @@ class WinchParams:
             ``r(w) = sqrt(r^2 + c w)`` with ``w`` the wound wire (0: a constant radius);
             ``c = d^2 / (pi b eta)`` for a wire of diameter ``d`` wound on a drum ``b``
             wide, turns packed with ``eta`` (:meth:`radius_at`).
+        efficiency_backdrive: ``mu_b`` [-] of pulleys and gear back-driven (paying out
+            under load): the wire then pulls ``G K_t i / (r mu_b)``, where driving it
+            feels ``mu_p mu_G G K_t i / r`` (0: the same gain both ways).
     """
 
     max_continuous_tension: float
@@ -64,6 +67,7 @@ class WinchParams:
     winding_resistance: float
     supply_voltage: float
     drum_radius_growth: float = 0.0
+    efficiency_backdrive: float = 0.0
 
     def radius_at(self, paid_out: float | np.ndarray) -> float | np.ndarray:
         """Drum radius [m] with ``paid_out`` [m] of the wire off the drum: the wire
@@ -239,7 +243,7 @@ def robot_from_document(doc: YamlDocument, problems: ProblemList | None = None) 
         WinchParams,
         positive=True,
         fractions=("efficiency_pulley", "efficiency_gear"),
-        zero_ok=("drum_radius_growth",),
+        zero_ok=("drum_radius_growth", "efficiency_backdrive"),
     )
     wire = _read_dataclass(r, "wire", WireParams, positive=True)
 

@@ -25,6 +25,13 @@ paid-out length, ``r(p) = sqrt(r_0^2 + c (C - p))``, and the reflected inertia
 scales with ``(r_0 / r)^2``; without the law an amp pulls ``r / r_0`` (up to 1.32)
 times less than eq. 3 with the bare radius says.
 
+**Back-drive** (:attr:`WinchParams.efficiency_backdrive`, ``mu_b``). Paying out
+under load the load drives the gear and its tooth friction reverses: an amp
+then holds ``G K_t i / (r mu_b)``, ``1/(mu mu_b)`` (~2x) the driving pull
+``mu G K_t i / r``. With the friction terms on, eq. 3's current is scaled by
+:func:`backdrive_gain` of the measured wire speed: 1 at rest and winding in,
+``mu mu_b`` paying out (over :data:`BACKDRIVE_BAND`).
+
 **Encoders.** The motor encoders count motor turns; the firmware turns them into
 wire with the bare radius, ``E = r_0 theta / G``. On the layered drum a turn pays
 out ``r / r_0`` times more, so the reading is
@@ -42,9 +49,9 @@ limit [A], and two 0/1 switches (inertia term, friction terms).
 
 - ``compensate_tensions(winch_params, f_ref, wire_speeds, wire_accelerations_ref,
   wire_speeds_ref, f_final)``: all (m,), writes ``f_final`` [N].
-- ``currents_from_tensions(winch_params, f_final, currents, clamped, paid_out)``:
-  writes the clamped eq. 3 currents [A] at each wire's drum radius and the (m,)
-  bool clamp flags.
+- ``currents_from_tensions(winch_params, f_final, currents, clamped, paid_out,
+  wire_speeds)``: writes the clamped eq. 3 currents [A] at each wire's drum radius
+  and back-drive gain and the (m,) bool clamp flags.
 - ``paid_out_from_encoder(lengths, rates, radius, growth, capacity)``: encoder
   readings -> paid-out lengths [m] and rates [m/s], in place.
 
@@ -72,6 +79,7 @@ __all__ = [
     "winch_params_from",
     "paid_out_from_encoder",
     "radius_ratio",
+    "backdrive_gain",
 ]
 
 Array = NDArray[np.float64]
@@ -89,7 +97,8 @@ WP_USE_FRICTION = 8  #: 1.0 applies the friction terms
 WP_RADIUS = 9  #: bare drum radius r_0 [m]
 WP_GROWTH = 10  #: drum-radius growth c [m^2/m] (0: constant radius)
 WP_CAPACITY = 11  #: wire on the drum C [m]
-NUM_WINCH_PARAMS = 12
+WP_BACKDRIVE = 12  #: ``mu mu_b`` [-], the current paying out under load per driving one (0: 1)
+NUM_WINCH_PARAMS = 13
 
 
 def current_from_tension(winch: WinchParams, tension: float | Array) -> float | Array:
@@ -124,6 +133,8 @@ def winch_params_from(
     out[WP_RADIUS] = winch.drum_radius
     out[WP_GROWTH] = winch.drum_radius_growth
     out[WP_CAPACITY] = winch.wire_capacity
+    mu = winch.efficiency_pulley * winch.efficiency_gear
+    out[WP_BACKDRIVE] = mu * winch.efficiency_backdrive
     return out
 
 
@@ -179,14 +190,37 @@ def compensate_tensions(
         f_final[i] = f
 
 
+#: wire speed [m/s] over which eq. 3's current falls to the back-driven gain paying out:
+#: a wire that must pay out starts by creeping (well under 1 mm/s) and is then let go
+BACKDRIVE_BAND = 5e-4
+
+
 @njit(cache=True)
-def currents_from_tensions(winch_params, f_final, currents, clamped, paid_out):
-    """Eq. 3 currents [A] of ``f_final`` [N] at each drum's radius (``paid_out`` [m]),
-    clamped to +-limit, with (m,) clamp flags."""
+def backdrive_gain(winch_params, wire_speed):
+    """Factor [-] on eq. 3's current for the gear's direction of power flow: 1 at rest and
+    winding in (the motor drives), falling to ``q = mu mu_b`` paying out (the load drives),
+    ``1 - (1 - q) tanh(v / BACKDRIVE_BAND)`` for ``v > 0``; 1 without the friction terms
+    or with ``mu_b`` 0. At rest the full current: a wire that must wind in (lift-off)
+    pulls what eq. 3 says, one held still pulls up to ``1/(mu mu_b)`` times that before
+    it pays out (the gear's hysteresis, which no current removes without a direction)."""
+    q = winch_params[WP_BACKDRIVE]
+    if q == 0.0 or winch_params[WP_USE_FRICTION] == 0.0 or wire_speed <= 0.0:
+        return 1.0
+    return 1.0 - (1.0 - q) * math.tanh(wire_speed / BACKDRIVE_BAND)
+
+
+@njit(cache=True)
+def currents_from_tensions(winch_params, f_final, currents, clamped, paid_out, wire_speeds):
+    """Eq. 3 currents [A] of ``f_final`` [N] at each drum's radius (``paid_out`` [m]) and
+    with the gear's back-drive gain at the measured ``wire_speeds`` [m/s]
+    (:func:`backdrive_gain`), clamped to +-limit, with (m,) clamp flags."""
     k = winch_params[WP_AMPS_PER_NEWTON]
     lim = winch_params[WP_CURRENT_LIMIT]
     for i in range(f_final.shape[0]):
-        c = k * radius_ratio(winch_params, paid_out[i]) * f_final[i]
+        gain = radius_ratio(winch_params, paid_out[i]) * backdrive_gain(
+            winch_params, wire_speeds[i]
+        )
+        c = k * gain * f_final[i]
         clamped[i] = abs(c) > lim
         currents[i] = min(max(c, -lim), lim)
 
@@ -292,18 +326,31 @@ class WinchCompensator:
         )
         return self.final
 
-    def currents_from(self, f_final: Array, paid_out: Array | None = None) -> Array:
+    def currents_from(
+        self, f_final: Array, paid_out: Array | None = None, wire_speeds: Array | None = None
+    ) -> Array:
         """Eq. 3 currents [A] at the drum radius of ``paid_out`` [m] (None: the bare
-        drum) clamped to +-current_limit (stored in :attr:`currents`, clamp flags in
-        :attr:`clamped`)."""
+        drum) and the back-drive gain at ``wire_speeds`` [m/s] (None: at rest), clamped
+        to +-current_limit (stored in :attr:`currents`, clamp flags in :attr:`clamped`)."""
         currents_from_tensions(
             self.params,
             self._vector(f_final),
             self.currents,
             self.clamped,
             self._paid_out(paid_out),
+            self._vector(wire_speeds),
         )
         return self.currents
+
+    def friction_at(self, wire_speeds: Array) -> Array:
+        """The friction [N] :func:`compensate_tensions` takes off ``f_ref`` at these
+        wire speeds [m/s], ``F_c tanh(v / v_eps) + b v`` (0 with the friction terms off):
+        ``f_final`` plus it is the tension the modelled winch holds."""
+        v = self._vector(wire_speeds)
+        if self.params[WP_USE_FRICTION] == 0.0:
+            return np.zeros(self.num_wires)
+        eps = self.params[WP_VELOCITY_EPSILON]
+        return self.params[WP_COULOMB] * np.tanh(v / eps) + self.params[WP_VISCOUS] * v
 
     def _paid_out(self, paid_out: Array | None) -> Array:
         return self._all_paid_out if paid_out is None else self._vector(paid_out)

@@ -223,8 +223,11 @@ class Plant:
             drum[DRUM_VISCOUS] = p.friction_viscous * v["winch_viscous_scale"]
         drum[DRUM_STICTION] = (v["winch_stiction_ratio"] - 1.0) * drum[DRUM_COULOMB]
         drum[DRUM_STRIBECK_SPEED] = v["winch_stribeck_speed"]
+        # off: the gear the description states (its back-drive efficiency, or none)
         drum[DRUM_BACKDRIVE] = np.where(
-            v["winch_backdrive"] >= 0.5, drum[DRUM_EFFICIENCY] * v["winch_backdrive_ratio"], 0.0
+            v["winch_backdrive"] >= 0.5,
+            drum[DRUM_EFFICIENCY] * v["winch_backdrive_ratio"],
+            p.efficiency_backdrive,
         )
         diameter = world.robot.wire.diameter
         width = DRUM_WIDTH

@@ -301,6 +301,7 @@ class WinchBank:
         self.drum[DRUM_CURRENT_ALPHA] = 1.0
         self.drum[DRUM_HOLD] = math.inf
         self.drum[DRUM_RADIUS_GROWTH] = p.drum_radius_growth
+        self.drum[DRUM_BACKDRIVE] = p.efficiency_backdrive
         self.inertia = self.drum[DRUM_INERTIA]
         self.friction_scale = self.drum[DRUM_FRICTION_SCALE]
         self.efficiency_scale = self.drum[DRUM_EFFICIENCY_SCALE]

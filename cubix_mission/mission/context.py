@@ -94,6 +94,9 @@ class RunContext:
         #: wire -> TensionRamp evaluated at every control tick (direct-tension steps)
         self.tension_ramps: dict[str, TensionRamp] = {}
         self.payload: str | None = None
+        #: the hooked payload's identified ``(mass [kg], com_in_body [m])`` (identify_payload),
+        #: which the pose controller uses instead of the environment's numbers
+        self.payload_identified: tuple[float, np.ndarray] | None = None
         self.faults: list[Fault] = []
         self.pending_faults: list[Fault] = []
         #: ``(topic, t, message)`` a step logs; the telemetry writes and clears them
@@ -195,11 +198,22 @@ class RunContext:
     # -- payload -----------------------------------------------------------------------------
     def _apply_payload(self, name: str) -> None:
         p = self.mission.environment.payload(name)
+        mass, com = p.mass, p.hook_offset_in_body
+        if self.payload_identified is not None:
+            mass, com = self.payload_identified
         if self.pose_controller is not None:
-            self.pose_controller.set_payload(p.mass, p.hook_offset_in_body, p.inertia_about_com)
+            self.pose_controller.set_payload(mass, com, p.inertia_about_com * (mass / p.mass))
+
+    def set_payload_identified(self, mass: float, com_in_body: np.ndarray) -> None:
+        """Use an identified mass [kg] and CoM [m, body] for the hooked payload from now on."""
+        if self.payload is None:
+            raise ValueError("no payload is hooked")
+        self.payload_identified = (float(mass), np.asarray(com_in_body, float).copy())
+        self._apply_payload(self.payload)
 
     def set_payload(self, name: str | None) -> None:
         self.payload = name
+        self.payload_identified = None
         if self.pose_controller is None:
             return
         if name is None:

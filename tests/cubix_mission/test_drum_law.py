@@ -21,6 +21,8 @@ from tests.sim.conftest import FRAME_CORNERS
 ROBOT = load_robot()
 W = ROBOT.winch
 R0, C, CAP = W.drum_radius, W.drum_radius_growth, W.wire_capacity
+#: the shipped winch with a gear back-driven as efficiently as it drives (``mu_b = mu``)
+BACKDRIVEN = replace(W, efficiency_backdrive=W.efficiency_pulley * W.efficiency_gear)
 
 
 def test_the_shipped_law_is_the_wire_cross_section_on_the_35_mm_drum():
@@ -79,7 +81,9 @@ def test_encoder_inversion_recovers_paid_out_lengths_and_rates():
 def test_a_stalled_winch_on_the_layered_drum_pulls_the_commanded_tension():
     """Winch 0 stalled against the body hung in the 1 m frame (about 0.6 m paid out,
     4.7 m wound: r = 10.1 mm). The current of eq. 3 at the paid-out length the backend
-    reads gives the tension asked for; the bare radius's current gives ``r0 / r`` of it."""
+    reads gives the tension asked for; the bare radius's current gives ``r0 / r`` of it.
+    (The shipped gear is as efficient both ways: a back-drivable one's stall tension lies
+    anywhere between the driving and the back-driven pull, tested below at speed.)"""
     world = SimWorld(ROBOT, Environment(), start_position=(0.0, 0.0, 0.5))
     for k in range(8):
         world.attach_wire(k, FRAME_CORNERS[k], slack=0.0 if k < 4 else -0.001)
@@ -98,3 +102,44 @@ def test_a_stalled_winch_on_the_layered_drum_pulls_the_commanded_tension():
         tension = world.truth()["tensions"][0]
         expected = f if np.ndim(currents) else f / ratio
         assert tension == pytest.approx(expected, rel=0.01)
+
+
+def test_backdrive_gain_is_one_winding_in_and_mu_mu_b_paying_out():
+    """The gear back-driven holds ``1/(mu mu_b)`` times the driving pull per amp: eq. 3's
+    current is scaled by 1 winding in and at rest (a wire that must lift pulls what eq. 3
+    says), ``mu mu_b`` paying out, ``1 - (1 - q) tanh(v / band)`` between."""
+    mu = W.efficiency_pulley * W.efficiency_gear
+    q, band = mu * mu, 5e-4  # a gear back-driven as efficiently as driven
+    comp = WinchCompensator(BACKDRIVEN, 6)
+    v = np.array([-0.05, 0.0, 0.05, 1e-4, 5e-4, 1e-3])
+    i = comp.currents_from(np.full(6, 20.0), np.full(6, CAP), v)
+    expected = [1.0, 1.0, q] + (1.0 - (1.0 - q) * np.tanh(v[3:] / band)).tolist()
+    np.testing.assert_allclose(i / (W.amps_per_newton * 20.0), expected, rtol=1e-9)
+    off = WinchCompensator(BACKDRIVEN, 6, friction=False)  # eq. 3 alone: no gear model
+    np.testing.assert_allclose(off.currents_from(np.full(6, 20.0), np.full(6, CAP), v), i[0])
+
+
+@pytest.mark.parametrize("speed", [-0.05, 0.05])
+def test_a_drum_moving_either_way_holds_the_tension_asked_for(speed):
+    """The plant's drum (sim.winches, back-drive ``F = K i (a + b s)``, Coulomb and viscous
+    friction) at a steady wire speed, driven by the controller's compensation and eq. 3
+    at that speed, holds the asked 30 N whichever way the power flows; with the driving
+    gain both ways it holds 30 N winding in but over 1.5x that paying out."""
+    from sim.winches import CURRENT, WinchBank
+
+    bank = WinchBank(BACKDRIVEN, BACKDRIVEN, 1)
+    bank.modes[0] = CURRENT
+    comp = WinchCompensator(BACKDRIVEN, 1)
+    v, paid = np.array([speed]), np.array([2.0])
+    f = comp.compensate(np.array([30.0]), v, None, v, paid).copy()
+
+    def held(current: float) -> float:  # the tension of a steady drum at this speed
+        bank.commanded_currents[0] = current
+        return -float(bank.compute(v, paid)[0][0])
+
+    assert held(comp.currents_from(f, paid, v)[0]) == pytest.approx(30.0, rel=0.01)
+    driving_gain = W.amps_per_newton * float(W.radius_at(2.0)) / R0 * f[0]
+    if speed < 0:
+        assert held(driving_gain) == pytest.approx(30.0, rel=0.01)
+    else:
+        assert held(driving_gain) > 1.5 * 30.0

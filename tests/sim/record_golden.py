@@ -38,11 +38,13 @@ Driver = Callable[[SimWorld, int], None]
 
 
 def _robot():
-    """The shipped robot on the constant-radius drum the golden file was recorded with
-    (the description's layered-drum law, ``drum_radius_growth``, came later; its closed
-    forms are tested in tests/sim/test_reality.py and tests/cubix_mission/test_drum_law.py)."""
+    """The shipped robot on the constant-radius drum and the gear as efficient both ways
+    the golden file was recorded with (the description's layered-drum law and back-drive
+    efficiency came later; their closed forms are tested in tests/sim/test_reality.py and
+    tests/cubix_mission/test_drum_law.py)."""
     robot = load_robot("cubix")
-    return robot.with_overrides(winch=replace(robot.winch, drum_radius_growth=0.0))
+    winch = replace(robot.winch, drum_radius_growth=0.0, efficiency_backdrive=0.0)
+    return robot.with_overrides(winch=winch)
 
 
 def _current_8wires() -> tuple[SimWorld, Driver, int]:

@@ -1,8 +1,9 @@
 """Modelled winches: stall tension (paper eq. 3), back-EMF speed limit, end of wire, modes.
 
-These are the closed forms of a constant-radius drum: the shipped description's
-layered-drum law (``drum_radius_growth``) is switched off here, and tested in
-tests/sim/test_reality.py and tests/cubix_mission/test_drum_law.py."""
+These are the closed forms of a constant-radius drum and a gear as efficient both
+ways: the shipped description's layered-drum law (``drum_radius_growth``) and
+back-drive efficiency are switched off here, and tested in tests/sim/test_reality.py
+and tests/cubix_mission/test_drum_law.py."""
 
 from __future__ import annotations
 
@@ -21,8 +22,9 @@ CURRENT, BRAKE, PAYOUT, OFF = (int(m) for m in WinchMode)
 
 @pytest.fixture(scope="module")
 def robot(robot):
-    """The shipped robot on a constant-radius drum (module docstring)."""
-    return robot.with_overrides(winch=replace(robot.winch, drum_radius_growth=0.0))
+    """The shipped robot on a constant-radius drum, no back-drive (module docstring)."""
+    winch = replace(robot.winch, drum_radius_growth=0.0, efficiency_backdrive=0.0)
+    return robot.with_overrides(winch=winch)
 
 
 def _command(currents, modes, payout_tension=2.0) -> WinchCommand:

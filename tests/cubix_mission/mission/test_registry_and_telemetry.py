@@ -58,6 +58,7 @@ def test_each_kind_class_is_complete():
         "tension",
         "hold",
         "calibrate_anchors",
+        "identify_payload",
     )
 
 

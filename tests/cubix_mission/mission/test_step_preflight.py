@@ -66,7 +66,7 @@ def test_a_plan_in_order_has_no_problems(tmp_path):
             "        - hold: {duration: 1.0}\n        - tension_up: {}\n",
             "both",
             "would drive the body at the same time (a parallel group may hold at most one of "
-            "tension_up, move, tension, hold, calibrate_anchors)",
+            "tension_up, move, tension, hold, calibrate_anchors, identify_payload)",
         ),
     ],
 )
