@@ -25,6 +25,8 @@ from drone.mavlink_signing_state import SigningState
 from tests.cubix_mission.mission.helpers import FRAME, FRAME_START, run
 from tests.drone.mavlink_gcs import Gcs
 
+pytestmark = pytest.mark.slow  # on wall time (sockets, a real-time run): scheduled first
+
 m = mavlink2
 MOVE = """  - attach_anchor: {name: tie, wires: all}
   - move: {name: up, to: {position: [0.0, 0.0, 0.2]}, duration: 0.5, settle: 0.1}
