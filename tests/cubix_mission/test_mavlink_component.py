@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from cubix_mission.mavlink_component import PHASES, MavlinkComponent
+from cubix_mission.mavlink_component import _COMMANDS, PHASES, MavlinkComponent
 from cubix_mission.mission.executor import RunOutcome
 from cubix_mission.operator import Observers
 from drone.mavlink_protocol import mavlink2
@@ -298,3 +298,45 @@ def test_run_mavlink_end_to_end_a_ground_station_pauses_and_resumes_the_cli_run(
     assert [s["status"] for s in lift] == ["started", "paused", "resumed", "succeeded"]
     paused = lift[2]["t"] - lift[1]["t"]
     assert 0.4 < paused < 1.5
+
+
+def test_hostile_datagrams_and_bad_commands_are_refused_and_the_run_goes_on(tmp_path):
+    """3,000 seeded random datagrams and 200 COMMAND_LONGs with bad parameters: nothing
+    reaches the run, each bad command is DENIED, and the station's pause still works."""
+    import socket
+
+    component = MavlinkComponent("udpin:127.0.0.1:0", system_id=SYSID)
+    gated = GatedRun(tmp_path, component)
+    gcs = Gcs(component.port)
+    rng = np.random.default_rng(18)
+    try:
+        gcs.recv("HEARTBEAT")
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as raw:
+            for _ in range(3000):
+                size = int(rng.integers(0, 300))
+                data = bytes(rng.integers(0, 256, size, dtype=np.uint8))
+                if size > 10 and rng.random() < 0.5:
+                    data = b"\xfd" + data[1:]  # looks like MAVLink 2
+                raw.sendto(data, ("127.0.0.1", component.port))
+        ours = list(_COMMANDS)
+        bad = [math.nan, math.inf, -1.0, 0.5, 2.0, 1e30, -0.25]
+        for i in range(200):
+            cmd = ours[i % len(ours)]
+            gcs.mav.command_long_send(SYSID, 1, cmd, i % 256, bad[i % len(bad)], *rng.random(6))
+        acks = gcs.quiet("COMMAND_ACK", 1.0)
+        assert len(acks) == 200 and {a.result for a in acks} == {m.MAV_RESULT_DENIED}
+        gated.open_on_command()
+        assert command(gcs, m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_ACCEPTED
+        assert command(gcs, m.MAV_CMD_DO_PAUSE_CONTINUE, 1).result == m.MAV_RESULT_ACCEPTED
+        result = gated.finish()
+        assert result.outcome is RunOutcome.SUCCEEDED, result.message
+        assert [(c["command"], c["accepted"]) for c in _commands(gated)] == [
+            ("pause", True),
+            ("resume", True),
+        ]
+        assert component.handler_errors == 0 and component.endpoint.parse_errors == 0
+        assert component.endpoint.bad_packets > 0
+    finally:
+        gated.close()
+        gcs.close()
+        component.close()
