@@ -4,6 +4,7 @@ exit 1, the reason in the log), and ``expect:`` states lift-off or a position.""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -23,6 +24,10 @@ def run(tmp_path: Path, text: str = OT, *extra: str) -> tuple[int, LogReader]:
     return run_mission(path, log, *extra), LogReader(log)
 
 
+#: the heavy body stays down: it rises at most a rounded millimetre
+RISE_UNDER_1_MM = re.compile(r"the body rose [01] mm \(odometry")
+
+
 def step_end(reader: LogReader, name: str) -> dict:
     ends = [m for _, m in reader.read_topic("/mission/step") if m["name"] == name]
     return ends[-1]
@@ -38,7 +43,8 @@ def test_a_body_heavier_than_modelled_fails_the_lift_off_and_brakes(tmp_path, mi
     assert code == 1
     end = step_end(reader, "lift_off")
     assert end["status"] == "failed"
-    assert "did not respond" in end["message"] and "rose 0 mm" in end["message"], end
+    # (since the controller models the layered drums the stay-down reads 0.5-1 mm)
+    assert "did not respond" in end["message"] and RISE_UNDER_1_MM.search(end["message"]), end
     faults = [m for _, m in reader.read_topic("/mission/fault") if m["kind"] == "safe_stop"]
     assert faults and "lift_off" in faults[0]["message"]
     last = list(reader.read_topic("/cubix/current"))[-1][1]
@@ -70,7 +76,6 @@ def test_expect_lift_off_names_the_rise(tmp_path):
     text = with_expect("{lift_off: true}")
     code, reader = run(tmp_path, text, "--inject", "model_mismatch@0:mass=3")
     assert code == 1
-    assert (
-        "expected the body to lift off (rise >= 30 mm), but the body rose 0 mm"
-        in (step_end(reader, "lift_off")["message"])
-    )
+    message = step_end(reader, "lift_off")["message"]
+    assert "expected the body to lift off (rise >= 30 mm), but" in message
+    assert RISE_UNDER_1_MM.search(message), message
