@@ -158,3 +158,28 @@ def test_bad_operator_options_are_refused_before_anything_runs(capsys):
             MavlinkComponent(url)
     with pytest.raises(ConfigError, match="1..255"):
         MavlinkComponent("udpin:127.0.0.1:0", system_id=256)
+
+
+def test_the_run_wires_the_live_view_commands_and_the_pause_limit_to_the_executor():
+    import argparse
+    from types import SimpleNamespace
+
+    from cubix_mission.live import with_live_view
+    from cubix_mission.operator import OperatorInputs
+
+    logger = with_live_view(SimpleNamespace(metadata={}), 0)
+    queue = CommandQueue()
+    executor = SimpleNamespace(commands=SimpleNamespace(queue=queue, pause_limit=60.0))
+    inputs = OperatorInputs(argparse.Namespace(mavlink=None, pause_limit=5.0))
+    inputs.attach(executor, logger)
+    try:
+        commands = logger.live.commands
+        commands.on_client_advertise(
+            SimpleNamespace(id=1), SimpleNamespace(id=2, topic=COMMAND_TOPIC, encoding="json")
+        )
+        commands.on_message_data(SimpleNamespace(id=1), 2, b'{"command": "pause"}')
+        assert [(c.name, c.source) for c in queue.drain()] == [("pause", "live")]
+        assert executor.commands.pause_limit == 5.0
+        assert inputs.fields() == {} and inputs.observer("primary") == "primary"
+    finally:
+        inputs.close()
