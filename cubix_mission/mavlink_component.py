@@ -213,7 +213,14 @@ class MavlinkComponent:
                 log.debug("mavlink component: %r", e)
 
     def _handle(self, msg: Any) -> None:
-        if msg.get_type() != "COMMAND_LONG":
+        kind = msg.get_type()
+        if kind == "MISSION_REQUEST_LIST" and msg.target_system in (0, self.system_id):
+            # the steps are not MAVLink mission items: an empty plan, so a ground
+            # station's download on connect ends at once (MISSION_CURRENT has the step)
+            mav = self.endpoint.mav
+            mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type)
+            return
+        if kind != "COMMAND_LONG":
             return
         if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, 1):
             return

@@ -122,6 +122,8 @@ def test_a_ground_station_sees_the_run_and_pauses_and_resumes_it(tmp_path):
         assert set(tensions) == {f"T_w{i}" for i in range(8)}
         assert all(0.0 < f <= 180.0 for f in tensions.values())
         assert gcs.recv("SYS_STATUS").errors_count1 == 0
+        gcs.mav.mission_request_list_send(SYSID, 1, 0)
+        assert gcs.recv("MISSION_COUNT").count == 0  # the steps are no MAVLink mission
         gated.open_on_command()  # the run goes on once the pause is queued
         assert command(gcs, m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_ACCEPTED
         hb = gcs.recv("HEARTBEAT", 3.0, custom_mode=PHASES["paused"])
