@@ -220,6 +220,9 @@ class MavlinkComponent:
             mav = self.endpoint.mav
             mav.mission_count_send(msg.get_srcSystem(), msg.get_srcComponent(), 0, msg.mission_type)
             return
+        if kind.startswith("PARAM_") and msg.target_system in (0, self.system_id):
+            self._parameter(msg)
+            return
         if kind != "COMMAND_LONG":
             return
         if msg.target_system not in (0, self.system_id) or msg.target_component not in (0, 1):
@@ -252,6 +255,21 @@ class MavlinkComponent:
             self._acks.append((who, accepted, f"{name}: {message}"))
 
         self.queue.submit(name, "mavlink", reply)
+
+    def _parameter(self, msg: Any) -> None:
+        """One read-only parameter, ``SYSID_THISMAV`` (REAL32): the list, a read by name
+        or index 0, and a set (refused: the value is sent back unchanged)."""
+        kind, name = msg.get_type(), b"SYSID_THISMAV"
+        if kind == "PARAM_REQUEST_READ":
+            asked = msg.param_id.encode() if isinstance(msg.param_id, str) else msg.param_id
+            if msg.param_index != 0 and asked.rstrip(b"\0") != name:
+                return  # no such parameter: no answer (the protocol's way)
+        elif kind == "PARAM_SET":
+            self._text(4, "parameters are read-only (the mission file sets the run)")
+        elif kind != "PARAM_REQUEST_LIST":
+            return
+        real32 = m.MAV_PARAM_TYPE_REAL32
+        self.endpoint.mav.param_value_send(name, float(self.system_id), real32, 1, 0)
 
     def _ack(self, who: tuple[int, int, int], result: int) -> None:
         self.endpoint.mav.command_ack_send(who[2], result, 0, 0, who[0], who[1])

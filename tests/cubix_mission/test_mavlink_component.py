@@ -124,6 +124,11 @@ def test_a_ground_station_sees_the_run_and_pauses_and_resumes_it(tmp_path):
         assert gcs.recv("SYS_STATUS").errors_count1 == 0
         gcs.mav.mission_request_list_send(SYSID, 1, 0)
         assert gcs.recv("MISSION_COUNT").count == 0  # the steps are no MAVLink mission
+        gcs.mav.param_request_list_send(SYSID, 1)
+        param = gcs.recv("PARAM_VALUE")
+        assert (param.param_id, param.param_value, param.param_count) == ("SYSID_THISMAV", 7, 1)
+        gcs.mav.param_set_send(SYSID, 1, b"SYSID_THISMAV", 9.0, m.MAV_PARAM_TYPE_REAL32)
+        assert gcs.recv("PARAM_VALUE").param_value == 7  # read-only: sent back unchanged
         gated.open_on_command()  # the run goes on once the pause is queued
         assert command(gcs, m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_ACCEPTED
         hb = gcs.recv("HEARTBEAT", 3.0, custom_mode=PHASES["paused"])
@@ -320,12 +325,20 @@ def test_hostile_datagrams_and_bad_commands_are_refused_and_the_run_goes_on(tmp_
                 if size > 10 and rng.random() < 0.5:
                     data = b"\xfd" + data[1:]  # looks like MAVLink 2
                 raw.sendto(data, ("127.0.0.1", component.port))
-        ours = list(_COMMANDS)
+        seen = -1  # the flood read (a full socket buffer drops what comes next)
+        while seen != component.endpoint.datagrams:
+            seen = component.endpoint.datagrams
+            time.sleep(0.2)
+        assert seen >= 3000 * 0.5  # most of it arrived (UDP may drop the rest)
+        ours, acks = list(_COMMANDS), []
         bad = [math.nan, math.inf, -1.0, 0.5, 2.0, 1e30, -0.25]
-        for i in range(200):
-            cmd = ours[i % len(ours)]
-            gcs.mav.command_long_send(SYSID, 1, cmd, i % 256, bad[i % len(bad)], *rng.random(6))
-        acks = gcs.quiet("COMMAND_ACK", 1.0)
+        for batch in range(4):
+            for i in range(50 * batch, 50 * batch + 50):
+                cmd = ours[i % len(ours)]
+                gcs.mav.command_long_send(SYSID, 1, cmd, i % 256, bad[i % len(bad)], *rng.random(6))
+            deadline = time.monotonic() + 3.0
+            while len(acks) < 50 * batch + 50 and time.monotonic() < deadline:
+                acks += gcs.quiet("COMMAND_ACK", 0.05)
         assert len(acks) == 200 and {a.result for a in acks} == {m.MAV_RESULT_DENIED}
         gated.open_on_command()
         assert command(gcs, m.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == m.MAV_RESULT_ACCEPTED
