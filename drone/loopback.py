@@ -1,10 +1,10 @@
-"""Loopback-only addresses of MAVLink endpoints that serve on this machine.
+"""Loopback-only addresses of the endpoints that serve on this machine.
 
 The CubiX MAVLink component (:mod:`cubix_mission.mavlink_component`) serves a
-running mission to ground stations; nothing off this machine may drive it (the
-simulated vehicles of :mod:`sim` follow the same rules, ``sim.loopback``). Every
-socket is bound to ``127.0.0.1``, whatever host a URL or option names; a host other
-than ``127.0.0.1`` / ``localhost`` is refused with :class:`ConfigError`
+running mission to ground stations, the simulated MAVLink vehicle and Tello
+server (:mod:`sim`) serve simulated drones: nothing off this machine may drive
+any of them. Every socket is bound to ``127.0.0.1``, whatever host a URL or
+option names; a host other than ``127.0.0.1`` / ``localhost`` is refused with :class:`ConfigError`
 (``0.0.0.0`` too: it would listen on every interface), and a datagram whose
 source is not a loopback address (``127.0.0.0/8``) is dropped before it is
 parsed (:func:`is_loopback_source`; a socket bound to 127.0.0.1 should never
@@ -40,7 +40,7 @@ def loopback_host(host: str, what: str) -> str:
     """
     if not isinstance(host, str) or host.strip().lower() not in _LOOPBACK_NAMES:
         raise ConfigError(
-            f"{what}: host {host!r} is not loopback; MAVLink endpoints here serve on "
+            f"{what}: host {host!r} is not loopback; endpoints here serve on "
             f"{LOOPBACK} only (nothing off this machine may drive them)"
         )
     return LOOPBACK

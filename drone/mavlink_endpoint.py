@@ -4,8 +4,8 @@ pymavlink's ``udpin:`` connection sends to every address that ever sent it a
 datagram (any bytes at all), and its ``udpout:`` socket is bound to
 0.0.0.0 on first send, so it answers other interfaces too. The CubiX MAVLink
 component (:mod:`cubix_mission.mavlink_component`) uses
-:class:`LoopbackMavlinkEndpoint` instead (the same policy as the simulated
-vehicle's ``sim.mavlink_endpoint``):
+:class:`LoopbackMavlinkEndpoint` instead, as does the simulated
+vehicle (:mod:`sim.mavlink_vehicle`):
 
 - the socket is bound to ``127.0.0.1`` (:mod:`drone.loopback`; a URL naming
   another host is refused), and datagrams from a non-loopback source are

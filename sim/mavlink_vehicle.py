@@ -32,7 +32,7 @@ inf, out-of-range ids, enums or intervals) ``DENIED``, and one whose handler
 raises ``FAILED``.
 
 Hostile input: the socket is on 127.0.0.1 only and telemetry goes only to
-peers that sent a valid packet (:mod:`sim.mavlink_endpoint`). With a signing
+peers that sent a valid packet (:mod:`drone.mavlink_endpoint`). With a signing
 key every unsigned or wrongly signed packet is dropped before it reaches the
 vehicle, signatures are checked before timestamps, and the stream timestamps
 are kept in ``signing_state_file`` so a replay is refused after a restart too
@@ -53,6 +53,8 @@ from pathlib import Path
 import numpy as np
 
 from cubix_mission.errors import ConfigError, LinkError
+from drone.loopback import parse_udp_url
+from drone.mavlink_endpoint import LoopbackMavlinkEndpoint
 from drone.mavlink_protocol import (
     F_FLU_FRD,
     Px4AutoMode,
@@ -62,9 +64,7 @@ from drone.mavlink_protocol import (
 )
 from drone.mavlink_signing import SigningKey
 from drone.mavlink_signing_state import SigningState
-from sim.loopback import parse_udp_url
 from sim.mavlink_commands import DEFAULT_INTERVALS, CommandHandler
-from sim.mavlink_endpoint import LoopbackMavlinkEndpoint
 from sim.mavlink_mission import EARTH_RADIUS, MissionProtocol
 from sim.mavlink_navigator import Navigator
 from sim.mavlink_params import ParamTable, default_params
@@ -164,6 +164,7 @@ class SimMavlinkVehicle:
                 source_component=self.component_id,
                 signing_key=self.signing_key,
                 signing_state=state,
+                what="simulated MAVLink vehicle url",
             )
         except OSError as e:
             raise LinkError(f"simulated vehicle cannot bind {self.url}: {e}") from e

@@ -78,10 +78,10 @@ def add_sim_drone_parser(subparsers) -> argparse.ArgumentParser:
 def _endpoint(args):
     import numpy as np
 
+    from drone.loopback import check_port
     from drone.mavlink_signing import load_signing_key
     from drone.mavlink_signing_state import default_state_path
     from sim.drones import SimDrone
-    from sim.loopback import check_port
 
     if args.seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {args.seed}")

@@ -53,8 +53,8 @@ import time
 import numpy as np
 
 from cubix_mission.errors import LinkError
+from drone.loopback import check_port, is_loopback_source, loopback_host
 from drone.rotation import matrix_from_yaw, rotate_by_yaw
-from sim.loopback import check_port, is_loopback_source, loopback_host
 
 __all__ = ["SimTelloServer", "MAX_COMMAND_BYTES", "command_text"]
 

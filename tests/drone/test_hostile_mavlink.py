@@ -16,8 +16,8 @@ import pytest
 
 from cubix_mission.cli import main
 from cubix_mission.errors import ConfigError
+from drone.loopback import is_loopback_source, parse_udp_url
 from sim.drones import SimDrone
-from sim.loopback import is_loopback_source, parse_udp_url
 from sim.mavlink_vehicle import SimMavlinkVehicle
 from tests.drone.hostile import (
     NASTY,
