@@ -4,8 +4,16 @@ Every fixed anchor point is a candidate (frame corners and, with ``edges: true``
 edge midpoints; tree tie points; hooks and measured points). A tree's height
 range becomes :data:`RANGE_LEVELS` candidates at evenly spaced heights on the
 side of the trunk facing ``toward`` (or the task's centre); the chosen ones are
-then refined continuously (:mod:`cubix_mission.planning.search`). Pillar ranges
-need a drone to wrap the wire and are not planned here (:func:`pillar_notes`).
+then refined continuously (:mod:`cubix_mission.planning.search`).
+
+A pillar with ``anchor_heights`` and AprilTags (a drone can find it) gives
+:func:`pillar_candidates`: its 4 vertical edges at the heights of
+:func:`pillar_heights` (near a tag, so the drone sees one while it wraps).
+A drone's wrap holds a wire at the edge the wire from the robot's exit point
+first touches (:func:`cubix_mission.mission.drone_schema.expected_anchor`), so
+an edge is a candidate only for the winches whose exit at the start pose sees
+it that way for one of the two wrap directions (:func:`deploy_direction`);
+their heights stay at the sampled levels.
 """
 
 from __future__ import annotations
@@ -16,10 +24,32 @@ import numpy as np
 
 from cubix_mission.environment import Environment
 
-__all__ = ["Candidate", "candidates_of", "pillar_notes", "RANGE_LEVELS", "tree_point"]
+__all__ = [
+    "Candidate",
+    "candidates_of",
+    "pillar_candidates",
+    "pillar_heights",
+    "TAG_REACH",
+    "deploy_direction",
+    "pillar_notes",
+    "RANGE_LEVELS",
+    "tree_point",
+    "wound_length",
+]
 
 #: heights a range is sampled at before the continuous refinement
 RANGE_LEVELS = 5
+#: how far a wrap's height may be from a tag's on the pillar [m]: the camera
+#: (+-21 deg vertically) keeps a 0.12 m tag in view at the wrap's 0.4 m
+#: clearance; flying_anchors wraps 0.07 m below its tags, 0.37 m loses them
+TAG_REACH = 0.075
+#: the wrap a written ``deploy_anchor`` flies: full turns and crossing [deg]
+WRAP_TURNS, WRAP_CROSSING_DEG = 1.0, 40.0
+
+
+def wound_length(pillar) -> float:
+    """Wire wound round ``pillar`` by the written wrap [m] (as the preflight counts it)."""
+    return 2.0 * float(np.sum(pillar.size)) * (WRAP_TURNS + WRAP_CROSSING_DEG / 360.0)
 
 
 @dataclass(frozen=True)
@@ -33,6 +63,8 @@ class Candidate:
         kind: ``corner``, ``edge``, ``tree``, ``hook``, ``measured`` or ``range``.
         owner: the tree a wire tied here touches (exempt from its trunk check), or None.
         range: for ``range`` candidates: (tree name, range name, low, high, toward xy).
+        deploy: for ``pillar`` candidates (a drone wraps the wire): (pillar name,
+            edge index, height [m]).
     """
 
     name: str
@@ -40,6 +72,7 @@ class Candidate:
     kind: str
     owner: str | None = None
     range: tuple | None = None
+    deploy: tuple | None = None
 
 
 def tree_point(tree, height: float, toward_xy: np.ndarray) -> np.ndarray:
@@ -73,11 +106,70 @@ def candidates_of(env: Environment, centre_xy: np.ndarray, levels: int = RANGE_L
     return out
 
 
-def pillar_notes(env: Environment) -> list[str]:
-    """What the planner leaves out: pillars a drone would have to wrap."""
-    return [
-        f"pillar {p.name} offers anchor heights {p.anchor_range[0]:g}..{p.anchor_range[1]:g} m: "
-        f"a drone wraps those (deploy_anchor); `plan` does not place drone-deployed wires yet"
-        for p in env.pillars
-        if p.anchor_range is not None
-    ]
+def _edges(pillar) -> np.ndarray:
+    """(4, 2) xy of a pillar's vertical edges [m, world]."""
+    hx, hy = 0.5 * np.asarray(pillar.size, float)
+    signs = np.array([[1.0, -1.0], [1.0, 1.0], [-1.0, 1.0], [-1.0, -1.0]])
+    return np.asarray(pillar.position, float) + signs * [hx, hy]
+
+
+def pillar_heights(pillar, levels: int = RANGE_LEVELS) -> list[float]:
+    """Heights a drone may wrap ``pillar`` at: its ``anchor_heights`` sampled at
+    ``levels`` heights and at its tags' heights, keeping those within
+    :data:`TAG_REACH` of a tag (the drone must see one while it wraps)."""
+    low, high = pillar.anchor_range
+    heights = {float(z) for z in np.linspace(low, high, levels)}
+    heights |= {float(np.clip(t.height, low, high)) for t in pillar.tags}
+    tags = np.array([t.height for t in pillar.tags], float)
+    return sorted(z for z in heights if np.min(np.abs(tags - z)) <= TAG_REACH + 1e-9)
+
+
+def pillar_candidates(env: Environment, levels: int = RANGE_LEVELS) -> list[Candidate]:
+    """The edges of every pillar with ``anchor_heights`` and tags, at :func:`pillar_heights`."""
+    out = []
+    for p in env.pillars:
+        if p.anchor_range is None or not p.tags:
+            continue
+        for z in pillar_heights(p, levels):
+            for k, xy in enumerate(_edges(p)):
+                out.append(
+                    Candidate(
+                        f"{p.name}#{k}@{z:.3f}",
+                        np.array([xy[0], xy[1], float(z)]),
+                        "pillar",
+                        p.name,
+                        deploy=(p.name, k, float(z)),
+                    )
+                )
+    return out
+
+
+def deploy_direction(pillar, exit_in_world: np.ndarray, corner: np.ndarray) -> int | None:
+    """The wrap direction (1 ccw, -1 cw) whose anchor for a wire from ``exit_in_world``
+    is ``corner`` [m, world], or None if neither wrap holds the wire there."""
+    from cubix_mission.mission.drone_schema import expected_anchor
+
+    for direction in (1, -1):
+        anchor = expected_anchor(pillar, exit_in_world, float(corner[2]), direction)
+        if np.linalg.norm(anchor - corner) < 1e-9:
+            return direction
+    return None
+
+
+def pillar_notes(env: Environment, deployable: bool = True) -> list[str]:
+    """What the planner leaves out of the pillars' candidates, and why."""
+    out = []
+    for p in env.pillars:
+        if p.anchor_range is None:
+            continue
+        span = (
+            f"pillar {p.name} offers anchor heights {p.anchor_range[0]:g}..{p.anchor_range[1]:g} m"
+        )
+        if not p.tags:
+            out.append(f"{span} but has no AprilTags a drone could find: not planned")
+        elif not deployable:
+            out.append(
+                f"{span}: not planned, as the mission's own steps tie the wires (plan a "
+                f"mission without attach_anchor / deploy_anchor steps to get drone-deployed wires)"
+            )
+    return out

@@ -22,6 +22,7 @@ from cubix_mission.planning.candidates import (
     RANGE_LEVELS,
     Candidate,
     candidates_of,
+    pillar_candidates,
     pillar_notes,
     tree_point,
 )
@@ -29,7 +30,7 @@ from cubix_mission.planning.diagnosis import diagnose
 from cubix_mission.planning.problem import Problem, build_problem, max_matching
 from cubix_mission.planning.search import SearchResult, evaluate, search
 from cubix_mission.planning.task import TaskBox, task_of
-from cubix_mission.planning.writer import write_mission
+from cubix_mission.planning.writer import ties_wires, write_mission
 from cubix_mission.tension import DEFAULT_CHAR_LENGTH
 
 __all__ = ["PlannedWire", "PlanResult", "plan_mission", "recheck"]
@@ -189,7 +190,8 @@ def plan_mission(
 ) -> PlanResult:
     """Plan ``mission``'s wires (``data``: its YAML as plain data, for writing)."""
     t0 = time.perf_counter()
-    notes = pillar_notes(mission.environment)
+    deployable = not ties_wires(data.get("steps"))
+    notes = pillar_notes(mission.environment, deployable)
     if n_wires is not None and 3 <= n_wires < 6 and len(mission.wires) == n_wires:
         problems = [
             f"{n_wires} wires cannot hold a pose under the pose controller (W has rank < 6): "
@@ -210,6 +212,8 @@ def plan_mission(
             notes=notes,
         )
     candidates = candidates_of(mission.environment, task.centre_xy(), levels)
+    if deployable:
+        candidates += pillar_candidates(mission.environment, levels)
     n = mission.robot.num_winches if n_wires is None else n_wires
     problem = build_problem(mission, task, candidates) if candidates else None
     if problem is None or n > len(candidates) or n < 6:

@@ -19,7 +19,7 @@ import numpy as np
 
 from cubix_mission.feasibility import Disturbance
 from cubix_mission.obstacles import obstacles_of
-from cubix_mission.planning.candidates import Candidate
+from cubix_mission.planning.candidates import Candidate, deploy_direction, wound_length
 from cubix_mission.planning.task import Task
 from cubix_mission.tension import DEFAULT_CHAR_LENGTH
 
@@ -121,6 +121,8 @@ def build_problem(
     too_long = (lengths.max(axis=0) > capacity) | (start_len > capacity)
     for i, a in zip(*np.nonzero(too_long), strict=True):
         refuse(i, a, f"needs more than the {capacity} m of wire on the drum")
+    _deploy_checks(mission, task, candidates, exits_body, np.maximum(lengths.max(0), start_len),
+                   refuse)  # fmt: skip
     for a, cand in enumerate(candidates):
         if cand.position[2] < mission.environment.ground.height:
             for i in range(I):
@@ -162,6 +164,24 @@ def build_problem(
         list(candidates),
         task,
     )
+
+
+def _deploy_checks(mission, task: Task, candidates, exits_body, longest, refuse) -> None:
+    """Pillar edges: only for winches a drone's wrap holds there, with the wound
+    wire within the drum (``longest``: (I, A) longest straight run [m])."""
+    pillars = {p.name: p for p in mission.environment.pillars}
+    exits = exits_body @ task.start[:3, :3].T + task.start[:3, 3]
+    capacity = mission.robot.winch.wire_capacity
+    for a, cand in enumerate(candidates):
+        if cand.deploy is None:
+            continue
+        pillar = pillars[cand.deploy[0]]
+        wound = wound_length(pillar)
+        for i, exit_w in enumerate(exits):
+            if deploy_direction(pillar, exit_w, cand.position) is None:
+                refuse(i, a, f"a wrap round {pillar.name} from this exit holds at another edge")
+            elif longest[i, a] + wound > capacity:
+                refuse(i, a, f"needs more than the {capacity} m of wire with {wound:.2f} m wound")
 
 
 def _speed_checks(task: Task, exits_body, anchors, speed_limit: float, refuse) -> None:

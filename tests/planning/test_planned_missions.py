@@ -1,5 +1,6 @@
-"""The missions ``plan`` wrote (missions/gantry_2m.yaml, missions/three_trees.yaml):
-flyable by the check, and one run on the simulator reaches its targets."""
+"""The missions ``plan`` wrote (missions/gantry_2m.yaml, missions/three_trees.yaml,
+missions/pillar_hall.yaml): flyable by the check, and one run on the simulator
+reaches its targets."""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from cubix_mission.preflight import check_mission
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
 
-@pytest.mark.parametrize("name", ["gantry_2m", "three_trees"])
+@pytest.mark.parametrize("name", ["gantry_2m", "three_trees", "pillar_hall"])
 def test_planned_missions_pass_the_check(name):
     mission = load_mission(MISSIONS / f"{name}.yaml")
     assert (MISSIONS / f"{name}.yaml").read_text().startswith("# Planned by `cubix-mission plan`")
