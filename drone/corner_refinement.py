@@ -12,6 +12,8 @@ SUBPIX corners, at a small fraction of the APRILTAG refinement's cost.
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 from numba import njit
@@ -121,20 +123,22 @@ def refine_corners_by_edges(
     current = corners
     for _ in range(passes):
         lines = []
+        xy = current.tolist()  # the per-side set-up on Python floats (8 sides per tag)
         for i in range(4):
-            a, b = current[i], current[(i + 1) % 4]
-            length = float(np.linalg.norm(b - a))
+            (ax, ay), (bx, by) = xy[i], xy[(i + 1) % 4]
+            length = math.hypot(bx - ax, by - ay)
             if length < 8.0:
                 return corners
-            d = (b - a) / length
-            outward = np.array([d[1], -d[0]])  # interior is on the right in image coordinates
-            c, e = current[(i + 2) % 4], current[(i + 3) % 4]
+            dx, dy = (bx - ax) / length, (by - ay) / length
+            outward = np.array([dy, -dx])  # interior is on the right in image coordinates
+            (cx, cy), (ex, ey) = xy[(i + 2) % 4], xy[(i + 3) % 4]
             # Distance from this side's midpoint to the opposite side: 8 cells.
-            m, w = 0.5 * (a + b) - c, e - c
-            across = abs(w[0] * m[1] - w[1] * m[0]) / max(float(np.linalg.norm(w)), 1e-9)
-            reach = float(np.clip(0.45 * across / 8.0, 0.75, 4.0))
+            mx, my, wx, wy = 0.5 * (ax + bx) - cx, 0.5 * (ay + by) - cy, ex - cx, ey - cy
+            across = abs(wx * my - wy * mx) / max(math.hypot(wx, wy), 1e-9)
+            reach = min(max(0.45 * across / 8.0, 0.75), 4.0)
             trim = min(0.3, (reach + 1.5) / length)
-            count = int(np.clip(length / 1.5, 6, 60))
+            count = int(min(max(length / 1.5, 6), 60))
+            a, b = current[i], current[(i + 1) % 4]
             along = np.linspace(trim, 1.0 - trim, count)
             offsets = np.linspace(-reach, reach, int(np.ceil(2 * reach / 0.25)) + 1)
             points = np.empty((count, 2))

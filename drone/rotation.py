@@ -36,8 +36,8 @@ def rotate_by_yaw(vector, yaw: float) -> np.ndarray:
     Use ``-yaw`` for the inverse: a world vector in a frame turned by ``yaw``.
     """
     c, s = math.cos(yaw), math.sin(yaw)
-    x, y = vector[0], vector[1]
-    return np.array([c * x - s * y, s * x + c * y, float(vector[2])])
+    x, y, z = vector.tolist() if type(vector) is np.ndarray else (float(v) for v in vector)
+    return np.array([c * x - s * y, s * x + c * y, z])
 
 
 def yaw_from_matrix(rotation) -> float:

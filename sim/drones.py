@@ -77,6 +77,8 @@ from sim.drone_types import GRAVITY, DroneTruth, SimDroneConfig, rotation_from_y
 __all__ = ["SimDroneConfig", "DroneTruth", "SimDrone", "rotation_from_yaw_tilt"]
 
 _IDLE, _TAKEOFF, _FLY, _LAND, _FALL = "idle", "takeoff", "fly", "land", "fall"
+#: gust scale per axis (vertical gusts half the horizontal ones)
+_GUST_AXES = np.array([1.0, 1.0, 0.5])
 
 
 @dataclass
@@ -241,7 +243,7 @@ class SimDrone:
     def set_external_force(self, force_in_world) -> None:
         """External force on the drone (wire back-tension) [N, world]; holds until replaced."""
         f = np.asarray(force_in_world, dtype=float).reshape(3)
-        if not np.all(np.isfinite(f)):
+        if not all(map(math.isfinite, f.tolist())):
             raise ConfigError(f"drone {self.name}: external force must be finite, got {f}")
         self._force = f
 
@@ -251,7 +253,8 @@ class SimDrone:
             self._tether = None
             return
         centre = np.asarray(centre_in_world, dtype=float).reshape(3)
-        if not (np.all(np.isfinite(centre)) and math.isfinite(length) and length >= 0.0):
+        finite = all(map(math.isfinite, centre.tolist()))
+        if not (finite and math.isfinite(length) and length >= 0.0):
             raise ConfigError(f"drone {self.name}: bad tether {centre}, {length}")
         self._tether = _Tether(centre, float(length))
 
@@ -310,7 +313,8 @@ class SimDrone:
             self._d_hat += (d - self._d_hat) * (1.0 - math.exp(-dt / c.disturbance_tau))
             a_des = (v_ref - self._v) * ((1.0 - math.exp(-dt / c.tau)) / dt)
             a_thr = a_des - self._d_hat
-            n = float(np.linalg.norm(a_thr))
+            ax, ay, az = a_thr.tolist()
+            n = math.sqrt(ax * ax + ay * ay + az * az)
             if n > c.max_acceleration:
                 a_thr *= c.max_acceleration / n
             self._a_thrust = a_thr
@@ -347,7 +351,8 @@ class SimDrone:
         if tether is None:
             return
         d = self._p - tether.centre
-        r = float(np.linalg.norm(d))
+        dx, dy, dz = d.tolist()
+        r = math.sqrt(dx * dx + dy * dy + dz * dz)
         if r > tether.length and r > 1e-9:
             n = d / r
             self._p = tether.centre + n * tether.length
@@ -362,7 +367,7 @@ class SimDrone:
         a = math.exp(-dt / c.gust_time_constant)
         sigma = c.gust_sigma * math.sqrt(1.0 - a * a)
         n = self.rng.standard_normal(3)
-        self._gust = a * self._gust + sigma * n * np.array([1.0, 1.0, 0.5])
+        self._gust = a * self._gust + sigma * n * _GUST_AXES
 
     def _odometry_displacement(self, displacement: np.ndarray) -> None:
         odo = self._odo
@@ -374,7 +379,8 @@ class SimDrone:
         if self.rng is not None and self.flying:
             n = self.rng.standard_normal(7)
             odo.velocity_noise = c.odometry_velocity_noise * n[4:]
-            distance = float(np.linalg.norm(displacement))
+            dx, dy, dz = displacement.tolist()
+            distance = math.sqrt(dx * dx + dy * dy + dz * dz)
             walk = c.odometry_distance_drift * math.sqrt(distance)
             walk_t = c.odometry_time_drift * math.sqrt(dt)
             odo.position += (walk + walk_t) * n[:3] / math.sqrt(2.0)
@@ -417,6 +423,19 @@ class SimDrone:
             flying=self.flying,
             armed=self.armed,
         )
+
+    def truth_record(self) -> dict:
+        """The drone's entry of ``/sim/truth``'s ``drones`` (plain data, no noise drawn):
+        its true position, yaw, velocity, flying, battery and its odometry's position."""
+        return {
+            "name": self.name,
+            "position": self._p.tolist(),
+            "yaw": self._yaw,
+            "velocity": self._v.tolist(),
+            "flying": self.flying,
+            "battery": float(self.battery),
+            "odometry_position": self._odo.position.tolist(),
+        }
 
     def odometry(self) -> tuple[np.ndarray, float, np.ndarray]:
         """The drone's own estimate in ``odom``: position [m], yaw [rad], velocity [m/s].

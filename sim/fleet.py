@@ -211,20 +211,6 @@ class DroneFleet:
     # ------------------------------------------------------------------ truth
     def truth(self) -> dict[str, Any]:
         """Drone and wire-wrap ground truth as plain data (the ``/sim/drones`` topic)."""
-        drones = []
-        for name, d in self.drones.items():
-            s = d.state
-            position, _, _ = d.odometry()
-            drones.append(
-                {
-                    "name": name,
-                    "position": s.position_in_world.tolist(),
-                    "yaw": s.yaw_in_world,
-                    "velocity": s.velocity_in_world.tolist(),
-                    "flying": bool(s.flying),
-                    "battery": float(d.battery),
-                    "odometry_position": position.tolist(),
-                }
-            )
+        drones = [d.truth_record() for d in self.drones.values()]
         wraps = [{k: v for k, v in w.truth().items() if v is not None} for w in self.wraps.values()]
         return {"t": self.world.now(), "drones": drones, "wraps": wraps}

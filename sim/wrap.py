@@ -170,6 +170,11 @@ class WireWrap:
         self.config = config or WrapConfig()
         self.pillars = list(world.environment.pillars)
         self._corners = [_corners(p) for p in self.pillars]
+        #: each section's centre and circumradius [m] (a quick reject in _first_contact)
+        self._circles = [
+            ((float(c[:, 0].mean()), float(c[:, 1].mean())), 0.5 * math.dist(c[0], c[2]))
+            for c in self._corners
+        ]
         self.state = WrapState.CARRIED
         self.contacts: list[PillarContact] = []
         self.sign = 0
@@ -237,7 +242,15 @@ class WireWrap:
         length2 = float(seg @ seg)
         if length2 < 1e-12:
             return False
+        ex, ey, sx, sy = float(e[0]), float(e[1]), float(seg[0]), float(seg[1])
         for k, (pillar, corners) in enumerate(zip(self.pillars, self._corners, strict=True)):
+            # A segment that passes farther than 3 circumradii from the section's centre
+            # cannot cut it (a corner's foot on the line is within 2 radii of the line's
+            # chord through the section): skip the corner tests for such a pillar.
+            (cx, cy), radius = self._circles[k]
+            u = min(max(((cx - ex) * sx + (cy - ey) * sy) / length2, 0.0), 1.0)
+            if math.hypot(ex + u * sx - cx, ey + u * sy - cy) > 3.0 * radius + 1e-9:
+                continue
             rel = corners - e[:2]
             side = rel[:, 0] * seg[1] * -1.0 + rel[:, 1] * seg[0]  # cross(seg, rel)
             t = rel @ seg / length2
@@ -269,13 +282,13 @@ class WireWrap:
         return False
 
     def _measure(self, exit_point: np.ndarray, d: np.ndarray) -> None:
-        points = [*self._points(exit_point), d]
-        self.path_length = float(
-            sum(np.linalg.norm(points[k + 1] - points[k]) for k in range(len(points) - 1))
-        )
+        # on Python floats: this runs at the drones' rate for every carried wire
+        points = [exit_point.tolist(), *(c.point.tolist() for c in self.contacts), d.tolist()]
+        self.path_length = sum(math.dist(points[k], points[k + 1]) for k in range(len(points) - 1))
         theta = 0.0
         for k in range(1, len(points) - 1):
-            theta += _angle(points[k][:2] - points[k - 1][:2], points[k + 1][:2] - points[k][:2])
+            (ax, ay, _), (bx, by, _), (cx, cy, _) = points[k - 1], points[k], points[k + 1]
+            theta += _angle((bx - ax, by - ay), (cx - bx, cy - by))
         self.winding = self.sign * theta if self.contacts else 0.0
         self.max_winding = max(self.max_winding, self.winding)
 
@@ -293,12 +306,12 @@ class WireWrap:
         self._measure(exit_point, d)
         last = self._points(exit_point)[-1]
         towards = last - d
-        distance = float(np.linalg.norm(towards))
+        distance = math.dist(last.tolist(), d.tolist())
         before_last = self.path_length - distance
         L0 = float(w.L0[i])
         if mode == _PAYOUT:
             v = self.payout_speed
-            rate = float(np.clip((self.path_length - L0) / h, -v, v))
+            rate = min(max((self.path_length - L0) / h, -v), v)
             w.drive_drum(i, rate)
             tension = w.winches.payout_tension
             force = tension * towards / distance if distance > 1e-9 else np.zeros(3)
@@ -458,7 +471,7 @@ class WireWrap:
     # ------------------------------------------------------------------ truth
     def truth(self) -> dict[str, Any]:
         """Plain-data state of the wrap (for ``/sim/drones``)."""
-        d = self.drone.position_in_world
+        d = self.drone.position_in_world.tolist()
         clearances = [
             max(abs(float(d[0] - p.position[0])) - 0.5 * float(p.size[0]), 0.0) ** 2
             + max(abs(float(d[1] - p.position[1])) - 0.5 * float(p.size[1]), 0.0) ** 2
@@ -472,10 +485,7 @@ class WireWrap:
             "winding": self.winding,
             "max_winding": self.max_winding,
             "direction": self.sign,
-            "contacts": [
-                {"x": float(c.point[0]), "y": float(c.point[1]), "z": float(c.point[2])}
-                for c in self.contacts
-            ],
+            "contacts": [dict(zip("xyz", c.point.tolist(), strict=True)) for c in self.contacts],
             "pillar": self.pillars[self.contacts[0].pillar].name if self.contacts else "",
             "path_length": self.path_length,
             "anchor": None if self.anchor_in_world is None else self.anchor_in_world.tolist(),
