@@ -124,6 +124,7 @@ def _json(args, mission, result, figures) -> dict:
                 "winch": w.winch,
                 "anchor": w.candidate.name,
                 "position": w.candidate.position.tolist(),
+                "deployed_round": None if w.candidate.deploy is None else w.candidate.deploy[0],
             }
             for w in result.wires
         ],
@@ -145,7 +146,8 @@ def _print(args, mission, result, figures) -> None:
     print(f"plan for {mission.name} ({args.mission}): {result.candidates} candidate anchors")
     for w in result.wires:
         pos = ", ".join(f"{x:.3f}" for x in w.candidate.position)
-        print(f"  winch {w.winch} -> {w.candidate.name} ({pos}) m")
+        how = "" if w.candidate.deploy is None else f", a drone wraps {w.candidate.deploy[0]}"
+        print(f"  winch {w.winch} -> {w.candidate.name} ({pos}) m{how}")
     if result.wires:
         how = (
             "exhaustive: the optimum over all assignments"

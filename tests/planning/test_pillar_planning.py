@@ -5,22 +5,23 @@ the edge that was planned."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
-from cubix_mission.mission.schema import parse_mission
+from cubix_mission.cli import main
+from cubix_mission.mission.schema import load_mission
 from cubix_mission.planning.candidates import (
     candidates_of,
     pillar_candidates,
     pillar_heights,
     pillar_notes,
 )
-from cubix_mission.planning.planner import plan_mission
 from cubix_mission.planning.problem import build_problem
 from cubix_mission.planning.task import task_of
 from cubix_mission.preflight import check_mission
 from cubix_mission.spatial import matrix_from_rpy
-from cubix_mission.yamlio import load_yaml
 from tests.planning.sites import load
 
 TAGS = """\
@@ -117,15 +118,17 @@ def test_an_edge_is_offered_only_to_winches_whose_wire_a_wrap_holds_there():
     assert seen == {True, False}
 
 
-def test_plan_deploys_the_pillar_wires_where_it_planned_them():
-    mission, data = load(HALL)
-    result = plan_mission(mission, data, samples=4, time_limit=None)
-    assert result.flyable and result.proven and result.margin > 30.0, result.problems
-    deployed = {w.winch: w.candidate for w in result.wires if w.candidate.deploy is not None}
-    assert {c.deploy[0] for c in deployed.values()} == {"pillar_w", "pillar_s"}
-    # independently: parse the written text like a user's file, re-run the check
-    doc = load_yaml("planned.yaml", text=result.text)
-    written = parse_mission(doc, doc.text)
+def test_plan_deploys_the_pillar_wires_where_it_planned_them(tmp_path, capsys):
+    path, out = tmp_path / "hall.yaml", tmp_path / "planned.yaml"
+    path.write_text(HALL)
+    args = ["--samples", "4", "--time-limit", "0", "--json", "--write", str(out)]
+    assert main(["plan", str(path), *args]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["flyable"] and doc["proven_optimal"] and doc["margin"] > 30.0, doc["problems"]
+    deployed = {w["winch"]: w for w in doc["wires"] if w["deployed_round"]}
+    assert {w["deployed_round"] for w in deployed.values()} == {"pillar_w", "pillar_s"}
+    # independently: load the written file like a user's, re-run the check
+    written = load_mission(out)
     assert check_mission(written).flyable
     steps = [s.kind for s in written.steps]
     assert steps.index("tension_up") > max(i for i, k in enumerate(steps) if k == "deploy_anchor")
@@ -136,10 +139,21 @@ def test_plan_deploys_the_pillar_wires_where_it_planned_them():
             assert wire.pillar is None
             continue
         planned = deployed[wire.winch]
-        assert wire.pillar == planned.deploy[0] and wire.name in carried
+        assert wire.pillar == planned["deployed_round"] and wire.name in carried
         # the schema resolves the anchor from the deploy step's height and direction
-        np.testing.assert_allclose(wire.anchor_position, planned.position, atol=1e-9)
+        np.testing.assert_allclose(wire.anchor_position, planned["position"], atol=1e-9)
         exit_xy = (R @ written.robot.exit_points_in_body[wire.winch] + written.start.position)[:2]
-        assert np.linalg.norm(exit_xy - planned.position[:2]) > 1.0
-    starts = np.array([d.start_position[:2] for d in written.drones])
-    assert np.linalg.norm(starts[0] - starts[1]) >= 0.35
+        assert np.linalg.norm(exit_xy - np.array(planned["position"][:2])) > 1.0
+
+
+def test_drones_for_the_same_pillar_start_apart():
+    """Two wires to one pillar: the second drone starts 0.35 m from the first, on the
+    same 0.5 m circle round the robot, as near the pillar's heading as that allows."""
+    from cubix_mission.planning.writer import _drone_spot
+
+    centre, heading = np.array([0.2, -0.1]), np.radians(150.0)
+    first = _drone_spot(centre, heading, [])
+    second = _drone_spot(centre, heading, [first])
+    np.testing.assert_allclose(first, centre + 0.5 * np.array([np.cos(heading), np.sin(heading)]))
+    assert np.linalg.norm(second - centre) == pytest.approx(0.5)
+    assert 0.35 <= np.linalg.norm(second - first) < 0.45
