@@ -167,6 +167,12 @@ def pillar_notes(env: Environment, deployable: bool = True) -> list[str]:
         )
         if not p.tags:
             out.append(f"{span} but has no AprilTags a drone could find: not planned")
+        elif not pillar_heights(p):
+            tags = ", ".join(sorted({f"{t.height:g}" for t in p.tags}))
+            out.append(
+                f"{span} but its tags are at {tags} m: a drone wrapping farther than "
+                f"{TAG_REACH:g} m from them loses them; not planned"
+            )
         elif not deployable:
             out.append(
                 f"{span}: not planned, as the mission's own steps tie the wires (plan a "

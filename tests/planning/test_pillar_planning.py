@@ -85,6 +85,10 @@ def test_wrap_heights_stay_within_reach_of_the_tags():
     assert names == {"pillar_s"}
     (note,) = pillar_notes(bare.environment)
     assert "pillar_w" in note and "no AprilTags" in note
+    far, _ = load(HALL.replace("anchor_heights: [1.77, 1.77]", "anchor_heights: [1.0, 1.5]"))
+    assert not pillar_candidates(far.environment)
+    notes = pillar_notes(far.environment)
+    assert len(notes) == 2 and all("tags are at 1.77 m" in n for n in notes)
     tied = pillar_notes(mission.environment, deployable=False)
     assert len(tied) == 2 and all("not planned" in n for n in tied)
 
