@@ -131,7 +131,7 @@ class IdentifyPayloadStep(Step):
         error = abs(est.mass - payload.mass) / payload.mass
         if error > self.params.max_error:
             return self.fail(
-                f"{payload.name} weighs {est.mass:.3f} kg at hold, not {payload.mass:.3f} kg "
+                f"{payload.name} weighs {est.mass:.3f} kg on the rise, not {payload.mass:.3f} kg "
                 f"(off by {error:.0%} > max_error {self.params.max_error:.0%}): "
                 "another load, a snagged hook, or none"
             )
