@@ -173,3 +173,36 @@ def test_reachable_region_of_the_two_tree_layout(trees):
     reachable = {tuple(np.round(p, 2)) for p in grid[ok]}
     assert (0.0, 0.0, 0.83) in reachable  # between the trees, below the anchors
     assert not any(p[2] > 1.3 for p in reachable)  # not up at the anchors' height
+
+
+def test_a_hooked_payload_is_held_too(trees):
+    """``to`` with a box hooked: the tensions balance body and box, each weight at its
+    own centre (written out from the robot description and the payload, not from the
+    combined model the solver uses)."""
+    from types import SimpleNamespace
+
+    from cubix_mission.planning.equilibrium import targets_for_position
+
+    mission, _, exits, anchors = trees
+    robot = mission.robot
+    box = SimpleNamespace(
+        mass=1.5,
+        hook_offset_in_body=np.array([0.0, 0.0, -0.23]),
+        inertia_about_com=np.eye(3) * 1e-3,
+    )
+    position = np.array([0.0, -0.3, 0.7])
+    targets, eq = targets_for_position(robot, mission.wires, box, position, 5.0, 180.0)
+    assert eq.ok, eq.message
+    f = np.array([targets[w.name] for w in sorted(mission.wires, key=lambda w: w.winch)])
+    R = matrix_from_rpy(eq.rpy)
+    rho = exits @ R.T
+    d = anchors - (position + rho)
+    s = d / np.linalg.norm(d, axis=1)[:, None]
+    down = np.array([0.0, 0.0, -GRAVITY])
+    force = s.T @ f + (robot.mass + box.mass) * down
+    moment = np.cross(rho, s).T @ f
+    moment += np.cross(R @ robot.com_in_body, robot.mass * down)
+    moment += np.cross(R @ box.hook_offset_in_body, box.mass * down)
+    assert np.max(np.abs(np.concatenate([force, moment]))) < 1e-6
+    without, _ = targets_for_position(robot, mission.wires, None, position, 5.0, 180.0)
+    assert sum(targets.values()) > sum(without.values()) + 5.0
