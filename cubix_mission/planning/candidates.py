@@ -35,6 +35,7 @@ __all__ = [
     "RANGE_LEVELS",
     "tree_point",
     "wound_length",
+    "WRAP_CLEARANCE",
 ]
 
 #: heights a range is sampled at before the continuous refinement
@@ -43,8 +44,9 @@ RANGE_LEVELS = 5
 #: (+-21 deg vertically) keeps a 0.12 m tag in view at the wrap's 0.4 m
 #: clearance; flying_anchors wraps 0.07 m below its tags, 0.37 m loses them
 TAG_REACH = 0.075
-#: the wrap a written ``deploy_anchor`` flies: full turns and crossing [deg]
-WRAP_TURNS, WRAP_CROSSING_DEG = 1.0, 40.0
+#: the wrap a written ``deploy_anchor`` flies: full turns, crossing [deg] and the
+#: flight's clearance from the pillar [m] (the step's defaults)
+WRAP_TURNS, WRAP_CROSSING_DEG, WRAP_CLEARANCE = 1.0, 40.0, 0.4
 
 
 def wound_length(pillar) -> float:

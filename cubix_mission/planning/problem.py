@@ -19,7 +19,12 @@ import numpy as np
 
 from cubix_mission.feasibility import Disturbance
 from cubix_mission.obstacles import obstacles_of
-from cubix_mission.planning.candidates import Candidate, deploy_direction, wound_length
+from cubix_mission.planning.candidates import (
+    WRAP_CLEARANCE,
+    Candidate,
+    deploy_direction,
+    wound_length,
+)
 from cubix_mission.planning.task import Task
 from cubix_mission.tension import DEFAULT_CHAR_LENGTH
 
@@ -176,12 +181,33 @@ def _deploy_checks(mission, task: Task, candidates, exits_body, longest, refuse)
         if cand.deploy is None:
             continue
         pillar = pillars[cand.deploy[0]]
+        crowded = _crowding(pillar, pillars.values())
         wound = wound_length(pillar)
         for i, exit_w in enumerate(exits):
+            if crowded:
+                refuse(i, a, crowded)
+                continue
             if deploy_direction(pillar, exit_w, cand.position) is None:
                 refuse(i, a, f"a wrap round {pillar.name} from this exit holds at another edge")
             elif longest[i, a] + wound > capacity:
                 refuse(i, a, f"needs more than the {capacity} m of wire with {wound:.2f} m wound")
+
+
+def _crowding(pillar, pillars) -> str:
+    """Why a drone cannot wrap ``pillar`` (another pillar within its flight's
+    clearance plus the drone, as the deploy step's check has it), or ''."""
+    from cubix_mission.mission.steps.deploy_anchor import DRONE_RADIUS
+
+    need = WRAP_CLEARANCE + DRONE_RADIUS
+    for other in pillars:
+        if other.name == pillar.name:
+            continue
+        d = np.abs(np.asarray(pillar.position, float) - np.asarray(other.position, float))
+        gap = d - 0.5 * (np.asarray(pillar.size, float) + np.asarray(other.size, float))
+        gap = float(np.linalg.norm(np.maximum(gap, 0.0)))
+        if gap < need:
+            return f"a wrap round {pillar.name} passes {gap:.2f} m from pillar {other.name}"
+    return ""
 
 
 def _speed_checks(task: Task, exits_body, anchors, speed_limit: float, refuse) -> None:

@@ -161,3 +161,18 @@ def test_drones_for_the_same_pillar_start_apart():
     np.testing.assert_allclose(first, centre + 0.5 * np.array([np.cos(heading), np.sin(heading)]))
     assert np.linalg.norm(second - centre) == pytest.approx(0.5)
     assert 0.35 <= np.linalg.norm(second - first) < 0.45
+
+
+def test_pillars_too_close_for_a_drone_to_wrap_are_not_offered():
+    """The deploy step refuses a wrap whose 0.4 m clearance (+ the drone) reaches
+    another pillar: the planner does not offer those edges."""
+    close = HALL.replace("position: [-1.4, -0.9]", "position: [-1.4, -0.2]")
+    mission, _ = load(close)
+    task = task_of(mission, samples=4)
+    edges = pillar_candidates(mission.environment)
+    problem = build_problem(mission, task, edges)
+    assert not problem.valid.any()
+    assert all("passes 0.40 m from pillar" in w for w in problem.why_invalid.ravel())
+    mission, _ = load(HALL)  # 1.1 m apart: wrappable
+    edges = pillar_candidates(mission.environment)
+    assert build_problem(mission, task_of(mission, samples=4), edges).valid.any()
