@@ -31,6 +31,9 @@ DRONE_START_DISTANCE = 0.5
 #: least distance between two written drones' starts [m]
 DRONE_SPACING = 0.35
 
+#: a mission's ``max_duration`` when it gives none [s] (mission schema)
+DEFAULT_MAX_DURATION = 600.0
+
 #: the tension a written ``tension_up`` takes up the slack to [N]
 TENSION_UP = 10.0
 
@@ -166,4 +169,6 @@ def _deploy_steps(mission, out: dict, deploys) -> list[dict]:
         )
     if not drones:
         out.pop("drones")
+    elif "max_duration" not in out:  # each deploy may take up to its 240 s timeout
+        out["max_duration"] = max(DEFAULT_MAX_DURATION, 240.0 * len(deploys) + 300.0)
     return steps

@@ -134,6 +134,7 @@ def test_plan_deploys_the_pillar_wires_where_it_planned_them(tmp_path, capsys):
     # independently: load the written file like a user's, re-run the check
     written = load_mission(out)
     assert check_mission(written).flyable
+    assert written.max_duration == 240.0 * 2 + 300.0  # room for both deploys' timeouts
     steps = [s.kind for s in written.steps]
     assert steps.index("tension_up") > max(i for i, k in enumerate(steps) if k == "deploy_anchor")
     carried = {d.carries for d in written.drones}
