@@ -10,8 +10,10 @@ gave that winch (else ``w<winch>``); if no step ties the wires, an
 edge (a drone wraps it) is written as ``anchor: <pillar>`` with a simulated drone
 that carries it, starting on the ground half a metre from the robot toward the
 pillar, and a ``deploy_anchor`` step (the candidate's height, the wrap direction
-that holds the wire at that edge) before the ``tension_up``; the deploys run one
-after the other. The result is a complete mission ``check`` and ``run`` accept.
+that holds the wire at that edge) before the ``tension_up``; the deploys run in
+one ``parallel`` group when they wrap distinct pillars far enough apart
+(:func:`_apart`), else one after the other. The result is a complete mission
+``check`` and ``run`` accept.
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ import copy
 import numpy as np
 import yaml
 
-from cubix_mission.planning.candidates import WRAP_CROSSING_DEG, WRAP_TURNS, deploy_direction
+from cubix_mission.planning.candidates import (
+    WRAP_CLEARANCE,
+    WRAP_CROSSING_DEG,
+    WRAP_TURNS,
+    deploy_direction,
+)
 from cubix_mission.spatial import matrix_from_rpy
 
 __all__ = ["write_mission", "dump_yaml", "ties_wires", "TENSION_UP"]
@@ -30,6 +37,8 @@ __all__ = ["write_mission", "dump_yaml", "ties_wires", "TENSION_UP"]
 DRONE_START_DISTANCE = 0.5
 #: least distance between two written drones' starts [m]
 DRONE_SPACING = 0.35
+#: room beyond the deploy step's own rule before two wraps are flown at once [m]
+PARALLEL_MARGIN = 0.1
 
 #: a mission's ``max_duration`` when it gives none [s] (mission schema)
 DEFAULT_MAX_DURATION = 600.0
@@ -171,4 +180,23 @@ def _deploy_steps(mission, out: dict, deploys) -> list[dict]:
         out.pop("drones")
     elif "max_duration" not in out:  # each deploy may take up to its 240 s timeout
         out["max_duration"] = max(DEFAULT_MAX_DURATION, 240.0 * len(deploys) + 300.0)
+    used = [pillars[c.deploy[0]] for _, _, c in deploys]
+    if len(steps) > 1 and _apart(used):
+        return [{"parallel": {"name": "deploy_wires", "steps": steps}}]
     return steps
+
+
+def _apart(pillars) -> bool:
+    """Can drones wrap these pillars at once? Distinct pillars, each pair's sections
+    farther apart than both flights' clearance, both drones and
+    :data:`PARALLEL_MARGIN` (the deploy step refuses closer ones in a group)."""
+    from cubix_mission.mission.steps.deploy_anchor import DRONE_RADIUS
+
+    need = 2 * (WRAP_CLEARANCE + DRONE_RADIUS) + PARALLEL_MARGIN
+    for k, a in enumerate(pillars):
+        for b in pillars[k + 1 :]:
+            d = np.abs(np.asarray(a.position, float) - np.asarray(b.position, float))
+            gap = d - 0.5 * (np.asarray(a.size, float) + np.asarray(b.size, float))
+            if a.name == b.name or float(np.linalg.norm(np.maximum(gap, 0.0))) < need:
+                return False
+    return True

@@ -32,7 +32,7 @@ TAGS = """\
         - {{id: {3}, face: "-y", size: 0.12, height: 1.77}}
 """
 
-#: six fixed points and two hanging pillars: 8 winches need both pillars
+#: six fixed points and two hanging pillars 1.7 m apart: 8 winches need both pillars
 HALL = (
     """\
 name: small_hall
@@ -47,7 +47,7 @@ environment:
     - {name: floor_d, position: [-0.7, 1.3, 0.1]}
   pillars:
     - name: pillar_w
-      position: [-1.4, 0.9]
+      position: [-1.4, 1.2]
       z_bottom: 0.6
       z_top: 2.6
       anchor_heights: [1.77, 1.77]
@@ -55,7 +55,7 @@ environment:
     + TAGS.format(0, 1, 2, 3)
     + """\
     - name: pillar_s
-      position: [-1.4, -0.9]
+      position: [-1.4, -1.2]
       z_bottom: 0.6
       z_top: 2.6
       anchor_heights: [1.77, 1.77]
@@ -135,8 +135,10 @@ def test_plan_deploys_the_pillar_wires_where_it_planned_them(tmp_path, capsys):
     written = load_mission(out)
     assert check_mission(written).flyable
     assert written.max_duration == 240.0 * 2 + 300.0  # room for both deploys' timeouts
-    steps = [s.kind for s in written.steps]
-    assert steps.index("tension_up") > max(i for i, k in enumerate(steps) if k == "deploy_anchor")
+    # pillars 1.7 m apart: both wraps at once, before the tension-up
+    kinds = [s.kind for s in written.steps]
+    assert kinds == ["attach_anchor", "parallel", "tension_up", "move"]
+    assert [c.kind for c in written.steps[1].children] == ["deploy_anchor"] * 2
     carried = {d.carries for d in written.drones}
     R = matrix_from_rpy(written.start.rpy)
     for wire in written.wires:
@@ -167,13 +169,27 @@ def test_drones_for_the_same_pillar_start_apart():
 def test_pillars_too_close_for_a_drone_to_wrap_are_not_offered():
     """The deploy step refuses a wrap whose 0.4 m clearance (+ the drone) reaches
     another pillar: the planner does not offer those edges."""
-    close = HALL.replace("position: [-1.4, -0.9]", "position: [-1.4, -0.2]")
+    close = HALL.replace("position: [-1.4, -1.2]", "position: [-1.4, 0.1]")
     mission, _ = load(close)
     task = task_of(mission, samples=4)
     edges = pillar_candidates(mission.environment)
     problem = build_problem(mission, task, edges)
     assert not problem.valid.any()
     assert all("passes 0.40 m from pillar" in w for w in problem.why_invalid.ravel())
-    mission, _ = load(HALL)  # 1.1 m apart: wrappable
+    mission, _ = load(HALL)  # 1.7 m apart: wrappable
     edges = pillar_candidates(mission.environment)
     assert build_problem(mission, task_of(mission, samples=4), edges).valid.any()
+
+
+def test_wraps_of_pillars_closer_than_two_flights_run_one_after_the_other():
+    from cubix_mission.planning.writer import _apart
+
+    mission, _ = load(HALL)
+    w, s = mission.environment.pillars
+    assert _apart([w, s]) and not _apart([w, w])
+    near, _ = load(
+        HALL.replace("position: [-1.4, -1.2]", "position: [-1.4, -0.9]").replace(
+            "position: [-1.4, 1.2]", "position: [-1.4, 0.9]"
+        )
+    )
+    assert not _apart(list(near.environment.pillars))  # 1.1 m: the step's rule, no margin
