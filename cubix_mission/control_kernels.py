@@ -154,7 +154,11 @@ W_TENSION_REF = 9
 W_TENSION_FINAL = 10
 W_CURRENT = 11
 W_PAID_OUT = 12
-NUM_WIRE_OUT = 13
+W_DIRECTION = 13
+NUM_WIRE_OUT = 14
+
+#: a target change [N] from one tick to the next that sets a wire's direction
+DIRECTION_STEP = 1e-9
 
 # -- flags rows --------------------------------------------------------------------------------
 F_LOW = 0
@@ -309,8 +313,9 @@ def pose_wrench_kernel(params, wires, inputs, memory, out, wire_out):  # noqa: P
 
 
 @njit(cache=True)
-def _winch_currents(params, wire_out, flags):
-    """Winch compensation of the reference tensions, then eq. 3 currents with clamp flags."""
+def _winch_currents(params, wire_out, flags, direction_row):
+    """Winch compensation of the reference tensions, then eq. 3 currents with clamp flags;
+    the gear's back-drive gain goes by the wire speeds of row ``direction_row``."""
     winch = params[P_WINCH : P_WINCH + NUM_WINCH_PARAMS]
     compensate_tensions(
         winch,
@@ -327,7 +332,7 @@ def _winch_currents(params, wire_out, flags):
         wire_out[W_CURRENT],
         flags[F_CLAMPED],
         wire_out[W_PAID_OUT],
-        wire_out[W_SPEED],
+        wire_out[direction_row],
     )
 
 
@@ -337,7 +342,7 @@ def pose_finish_kernel(params, wires, memory, out, wire_out, flags):
     the flags rows 0-1 and the status in ``out[O_STATUS]``: winch compensation,
     eq. 3 currents with clamp flags, anti-windup (integrate only if the status is
     optimal, no wire on f_max and no current clamped; bounded integral)."""
-    _winch_currents(params, wire_out, flags)
+    _winch_currents(params, wire_out, flags, W_RATE_REF)  # the way each wire is to go
     integrating = int(out[O_STATUS]) == STATUS_OPTIMAL
     for i in range(wires.shape[1]):
         if flags[F_HIGH, i] or flags[F_CLAMPED, i]:
@@ -414,10 +419,17 @@ def direct_tension_kernel(params, wires, inputs, targets, wire_out, flags):
         if not math.isfinite(f):
             return BAD_INPUT
         f = min(max(f, wires[R_F_MIN, i]), wires[R_F_MAX, i])
+        # the way the wire is to go, from its target's last change (kept while it holds):
+        # a falling target lets the wire out, a rising one winds it in
+        previous = wire_out[W_TENSION_REF, i]
+        if f < previous - DIRECTION_STEP:
+            wire_out[W_DIRECTION, i] = 1.0
+        elif f > previous + DIRECTION_STEP:
+            wire_out[W_DIRECTION, i] = -1.0
         wire_out[W_TENSION_REF, i] = f
         wire_out[W_ACCELERATION_REF, i] = 0.0
         wire_out[W_RATE_REF, i] = 0.0
         flags[F_LOW, i] = f <= wires[R_F_MIN, i]
         flags[F_HIGH, i] = f >= wires[R_F_MAX, i]
-    _winch_currents(params, wire_out, flags)
+    _winch_currents(params, wire_out, flags, W_DIRECTION)
     return 0

@@ -29,8 +29,10 @@ times less than eq. 3 with the bare radius says.
 under load the load drives the gear and its tooth friction reverses: an amp
 then holds ``G K_t i / (r mu_b)``, ``1/(mu mu_b)`` (~2x) the driving pull
 ``mu G K_t i / r``. With the friction terms on, eq. 3's current is scaled by
-:func:`backdrive_gain` of the measured wire speed: 1 at rest and winding in,
-``mu mu_b`` paying out (over :data:`BACKDRIVE_BAND`).
+:func:`backdrive_gain` of the way the wire goes: 1 at rest and winding in,
+``mu mu_b`` paying out (over :data:`BACKDRIVE_BAND`). The controllers give that
+way as a speed: pose control the reference wire speed, direct tension +-1 from
+its target's last change (:mod:`cubix_mission.control_kernels`).
 
 **Encoders.** The motor encoders count motor turns; the firmware turns them into
 wire with the bare radius, ``E = r_0 theta / G``. On the layered drum a turn pays
@@ -212,7 +214,7 @@ def backdrive_gain(winch_params, wire_speed):
 @njit(cache=True)
 def currents_from_tensions(winch_params, f_final, currents, clamped, paid_out, wire_speeds):
     """Eq. 3 currents [A] of ``f_final`` [N] at each drum's radius (``paid_out`` [m]) and
-    with the gear's back-drive gain at the measured ``wire_speeds`` [m/s]
+    with the gear's back-drive gain for the way each wire goes, ``wire_speeds`` [m/s]
     (:func:`backdrive_gain`), clamped to +-limit, with (m,) clamp flags."""
     k = winch_params[WP_AMPS_PER_NEWTON]
     lim = winch_params[WP_CURRENT_LIMIT]
@@ -330,7 +332,8 @@ class WinchCompensator:
         self, f_final: Array, paid_out: Array | None = None, wire_speeds: Array | None = None
     ) -> Array:
         """Eq. 3 currents [A] at the drum radius of ``paid_out`` [m] (None: the bare
-        drum) and the back-drive gain at ``wire_speeds`` [m/s] (None: at rest), clamped
+        drum) and the back-drive gain of the way the wires go, ``wire_speeds`` [m/s]
+        (None: at rest), clamped
         to +-current_limit (stored in :attr:`currents`, clamp flags in :attr:`clamped`)."""
         currents_from_tensions(
             self.params,

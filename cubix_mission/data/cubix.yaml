@@ -56,10 +56,10 @@ winch:
   # wire on the 35 mm wide drum, turn on turn: 8 mm bare, 10.6 mm full. Each amp
   # pulls r/8mm less at the wire and a motor turn pays out more (docs/robot.md).
   drum_radius_growth: 9.0946e-6   # m^2 per m of wound wire
-  # Paying out under load the load drives the gear and an amp holds 1/(mu mu_b) (~2x)
-  # the driving pull; stated 0 (the same gain both ways) until a direct-tension
-  # controller knows which way a held wire will go (docs/robot.md, "Back-drive").
-  efficiency_backdrive: 0.0       # mu_b [-]
+  # Paying out under load the load drives the gear: tooth friction reverses with the
+  # power flow, so an amp holds 1/(mu_p mu_G mu_b) (~2x) the driving pull. Assumption:
+  # back-driven as efficiently as driven (docs/robot.md, "Back-drive").
+  efficiency_backdrive: 0.7125    # mu_b [-]; 0: the same gain both ways
 
 wire:
   material: vectran               # [paper]

@@ -1,6 +1,7 @@
 """Pose controller: gravity compensation, PID sign, anti-windup, currents; the fused
 compiled kernel against an independent composition of the reference implementations."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -27,7 +28,10 @@ from cubix_mission.spatial import (
 from cubix_mission.tension import TensionStatus
 from cubix_mission.winch import WinchCompensator, current_from_tension, tension_from_current
 
-ROBOT = load_robot()
+#: the shipped robot with its gear as efficient both ways: these compositions are eq. 3's
+#: (the back-drive gain, by reference or target direction, is tested in test_drum_law.py)
+_SHIPPED = load_robot()
+ROBOT = _SHIPPED.with_overrides(winch=replace(_SHIPPED.winch, efficiency_backdrive=0.0))
 #: every wire paid out: the bare drum, where eq. 3 has the description's 8 mm radius (the
 #: layered drum's law, which scales it with the wound wire, is tested in test_drum_law.py)
 BARE_DRUM = np.full(8, ROBOT.winch.wire_capacity)

@@ -21,7 +21,7 @@ from tests.sim.conftest import FRAME_CORNERS
 ROBOT = load_robot()
 W = ROBOT.winch
 R0, C, CAP = W.drum_radius, W.drum_radius_growth, W.wire_capacity
-#: the shipped winch with a gear back-driven as efficiently as it drives (``mu_b = mu``)
+#: a gear back-driven as efficiently as it drives (``mu_b = mu``, the shipped winch's)
 BACKDRIVEN = replace(W, efficiency_backdrive=W.efficiency_pulley * W.efficiency_gear)
 
 
@@ -82,9 +82,10 @@ def test_a_stalled_winch_on_the_layered_drum_pulls_the_commanded_tension():
     """Winch 0 stalled against the body hung in the 1 m frame (about 0.6 m paid out,
     4.7 m wound: r = 10.1 mm). The current of eq. 3 at the paid-out length the backend
     reads gives the tension asked for; the bare radius's current gives ``r0 / r`` of it.
-    (The shipped gear is as efficient both ways: a back-drivable one's stall tension lies
-    anywhere between the driving and the back-driven pull, tested below at speed.)"""
-    world = SimWorld(ROBOT, Environment(), start_position=(0.0, 0.0, 0.5))
+    (A gear as efficient both ways: a back-drivable one's stall tension lies anywhere
+    between the driving and the back-driven pull, tested below at speed.)"""
+    robot = ROBOT.with_overrides(winch=replace(W, efficiency_backdrive=0.0))
+    world = SimWorld(robot, Environment(), start_position=(0.0, 0.0, 0.5))
     for k in range(8):
         world.attach_wire(k, FRAME_CORNERS[k], slack=0.0 if k < 4 else -0.001)
     backend = SimRobot(world)
@@ -143,3 +144,70 @@ def test_a_drum_moving_either_way_holds_the_tension_asked_for(speed):
         assert held(driving_gain) == pytest.approx(30.0, rel=0.01)
     else:
         assert held(driving_gain) > 1.5 * 30.0
+
+
+def _state(speeds=None):
+    from cubix_mission.interfaces import RobotState
+
+    return RobotState(
+        t=0.0,
+        position_in_world=np.array([0.0, 0.0, 0.5]),
+        quat_xyzw=np.array([0.0, 0.0, 0.0, 1.0]),
+        linear_velocity_in_world=np.zeros(3),
+        angular_velocity_in_world=np.zeros(3),
+        wire_lengths=np.full(8, CAP),  # the bare drum: eq. 3 as the paper writes it
+        wire_speeds=np.zeros(8) if speeds is None else speeds,
+        winch_currents=np.zeros(8),
+    )
+
+
+def test_direct_tension_lets_a_wire_out_once_its_target_falls():
+    """Direct tension has no reference speed: a wire is taken to pay out from the tick
+    its target falls (current scaled by ``mu mu_b``) until it rises again (1), and keeps
+    that direction while its target holds."""
+    from cubix_mission.control import DirectTensionController
+    from cubix_mission.layouts import frame_8wire_layout
+
+    robot = ROBOT.with_overrides(winch=BACKDRIVEN)
+    layout = frame_8wire_layout()
+    sub = type(layout)((0, 1), layout.anchors_in_world[[0, 1]])
+    ctrl = DirectTensionController(robot, sub)
+    q = (W.efficiency_pulley * W.efficiency_gear) ** 2
+    gains = []
+    for targets in ([20.0, 20.0], [19.0, 21.0], [19.0, 21.0], [19.5, 20.0], [19.5, 20.0]):
+        cmd = ctrl.step(_state(), targets)
+        gains.append((cmd.currents[[0, 1]] / (W.amps_per_newton * np.array(targets))).round(9))
+    expected = [[1, 1], [q, 1], [q, 1], [1, q], [1, q]]
+    np.testing.assert_allclose(gains, expected, rtol=1e-9)
+
+
+def test_pose_control_takes_the_gear_gain_from_the_reference_wire_speeds():
+    """In pose control each wire's way is its reference speed ``-W^T xi_ref``: the
+    currents of a description with ``mu_b`` are those without, times the gain of the
+    reference speed (the measured speeds do not enter it)."""
+    from types import SimpleNamespace
+
+    from cubix_mission import control_kernels as ck
+    from cubix_mission.control import PoseController
+    from cubix_mission.layouts import frame_8wire_layout
+
+    layout = frame_8wire_layout()
+    ref = SimpleNamespace(
+        position=np.array([0.0, 0.0, 0.5]),
+        rotation=np.eye(3),
+        linear_velocity=np.array([0.0, 0.05, 0.03]),
+        angular_velocity=np.zeros(3),
+        linear_acceleration=np.zeros(3),
+        angular_acceleration=np.zeros(3),
+    )
+    speeds = np.linspace(-0.02, 0.02, 8)  # measured: unlike the reference's
+    plain_robot = ROBOT.with_overrides(winch=replace(W, efficiency_backdrive=0.0))
+    plain = PoseController(plain_robot, layout).step(_state(speeds), ref).currents
+    ctrl = PoseController(ROBOT.with_overrides(winch=BACKDRIVEN), layout)
+    backdriven = ctrl.step(_state(speeds), ref).currents
+    rates = ctrl.kernel_arrays[5][ck.W_RATE_REF]
+    assert (rates > 0.01).sum() >= 2 and (rates < -0.01).sum() >= 2  # both ways
+    q = (W.efficiency_pulley * W.efficiency_gear) ** 2
+    gain = np.where(rates > 0.0, 1.0 - (1.0 - q) * np.tanh(np.maximum(rates, 0.0) / 5e-4), 1.0)
+    winches = list(layout.winches)
+    np.testing.assert_allclose(backdriven[winches], plain[winches] * gain, rtol=1e-9)
