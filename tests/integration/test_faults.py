@@ -23,7 +23,9 @@ CASES = [
     # the far side pays out beyond its anchor's distance (0.29 s since the controller
     # models the layered drum, whose lighter reflected inertia the gust pulls out faster)
     ("gust", "gust@5.0:force=400/0/0", ("wrench_unreachable", "wire_slack"), 1.0),
-    ("model_mismatch", "model_mismatch@5.0:mass=3.0", "tracking_lost", 2.0),
+    # a body 6x as heavy as modelled (the back-driven gears hold a held wire up to ~2x
+    # its command, so 3x, which sank the body beyond 30 mm before, now sags 10 mm)
+    ("model_mismatch", "model_mismatch@5.0:mass=6.0", "tracking_lost", 2.0),
 ]
 
 

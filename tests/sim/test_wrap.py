@@ -3,11 +3,15 @@
 A scripted stand-in moves the wire's end exactly along planned paths, so the wire
 model is checked against the planner's independent winding prediction
 (drone.wrap_path.winding_along: supporting corners, not a contact stack).
+The winch is the shipped one with its gear as efficient both ways (a back-driven
+gear's held tension is anywhere up to ~2x its command; tests/cubix_mission/
+test_drum_law.py), so a commanded tension is the tension held.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -24,6 +28,12 @@ ORIGIN = np.array([0.0, 1.2, 0.0])
 SECTION = Section.from_size(PILLAR.size)
 HEIGHT = 1.8
 WINCH = 0
+
+
+@pytest.fixture(scope="module")
+def robot(robot):
+    """The shipped robot, its gear as efficient both ways (module docstring)."""
+    return robot.with_overrides(winch=replace(robot.winch, efficiency_backdrive=0.0))
 
 
 class ScriptedEnd:
