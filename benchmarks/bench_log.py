@@ -130,7 +130,7 @@ def run(quick: bool = False) -> list[dict]:
         with RunLogger(Path(tmp) / "state.mcap", metadata=meta) as log:
             timing = _time_us(lambda i: log.write(topics.STATE, i * 1e-3, lists), repeats)
         rows.append(_row("log_write_state_us", timing, goal="< 20 us median",
-                         note="encode + MCAP add_message + flush policy"))  # fmt: skip
+                         note="encode + MCAP write + flush policy"))  # fmt: skip
         rows += _mix(Path(tmp), 0.5 if quick else 3.0)
 
     robot = load_robot()

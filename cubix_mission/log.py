@@ -5,6 +5,12 @@ Messages are JSON (``message_encoding="json"``) with JSON schemas
 contract of :mod:`cubix_mission.schemas` and ``docs/log-topics.md``. Log time
 and publish time of a message are its run time ``t`` in nanoseconds.
 
+The file is written by foxglove-sdk's MCAP writer (Rust, ``mcap`` crate): framing,
+indexes and compression cost about 5 us per message against 10.5 us for the
+pure-Python ``mcap`` writer (measured on a ``frame_8wire`` log, 18,884 messages of
+950 bytes, docs/performance.md); chunks are zstd level 1, which here is also
+smaller than level 3. The ``mcap`` package reads the logs (:mod:`.log_reader`).
+
 Crash safety: MCAP buffers messages in an open chunk that is lost if the process
 dies. :class:`RunLogger` closes the chunk and hands it to the operating system
 at least every ``flush_period`` seconds of run time *or* wall time, and at once
@@ -18,6 +24,7 @@ recovers the rest of a file that has no footer.
 from __future__ import annotations
 
 import datetime as _dt
+import io
 import json
 import os
 import re
@@ -29,9 +36,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.writer import CompressionType, Writer
+from foxglove import Channel, Context, Schema, open_mcap
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
-from cubix_mission import __version__
 from cubix_mission.errors import LogError
 from cubix_mission.log_reader import ChannelInfo, LogReader
 from cubix_mission.schemas import TopicDefinition, schema_problem, topic_definition
@@ -56,7 +63,46 @@ __all__ = [
     "encode_message",
 ]
 
-_COMPRESSION = {c.name.lower(): c for c in CompressionType}
+_COMPRESSION = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
+#: zstd level of the chunks: level 1 compresses a run's JSON a little better than the
+#: default 3 and in about half the time (docs/performance.md)
+_ZSTD_LEVEL = 1
+
+
+class _FileSink(io.RawIOBase):
+    """The log file as the Rust writer sees it: the first error of a write is kept, so
+    :class:`RunLogger` can raise it (the writer itself only reports it to its log)."""
+
+    def __init__(self, stream):
+        super().__init__()
+        self.stream = stream
+        self.error: OSError | None = None
+
+    def write(self, data) -> int:
+        try:
+            return self.stream.write(data)
+        except OSError as e:
+            self.error = self.error or e
+            raise
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self.stream.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self.stream.tell()
+
+    def flush(self) -> None:
+        try:
+            self.stream.flush()
+        except OSError as e:
+            self.error = self.error or e
+            raise
+
+    def writable(self) -> bool:
+        return True
+
+    def seekable(self) -> bool:
+        return True
 
 
 def default_log_path(
@@ -142,7 +188,8 @@ class RunLogger:
         self._extra: dict[str, TopicDefinition] = {}
         self._lock = threading.Lock()
         self._stream = None
-        self._writer: Writer | None = None
+        self._sink: _FileSink | None = None
+        self._writer = None
         self._closed = False
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -166,16 +213,25 @@ class RunLogger:
             ) from e
         except OSError as e:
             raise LogError(f"cannot create log {self.path}: {e}") from e
-        self._writer = Writer(
-            self._stream, chunk_size=self.chunk_size, compression=_COMPRESSION[self.compression]
+        compression = _COMPRESSION[self.compression]
+        options = MCAPWriteOptions(
+            compression=compression,
+            compression_level=_ZSTD_LEVEL if compression is MCAPCompression.Zstd else 0,
+            compression_threads=0,  # compress in the writing thread: no helper threads
+            chunk_size=self.chunk_size,
+            profile="",
         )
-        self._writer.start(profile="", library=f"cubix-mission {__version__}")
-        self._writer.add_metadata(METADATA_NAME, encoded)
-        self._channels: dict[str, int] = {}
-        self._schema_ids: dict[str, int] = {}
-        self._sequence: dict[int, int] = {}
+        self._sink = _FileSink(self._stream)
+        self._context = Context()  # this log's channels only (not the live view's)
+        try:
+            self._writer = open_mcap(self._sink, context=self._context, writer_options=options)
+            self._writer.write_metadata(METADATA_NAME, encoded)
+        except RuntimeError as e:
+            self._stream.close()
+            raise LogError(f"cannot write log {self.path}: {self._sink.error or e}") from e
+        self._channels: dict[str, Channel] = {}
         self._definitions: dict[str, TopicDefinition] = {}
-        self._flush_at_once: set[int] = set()
+        self._flush_at_once: set[str] = set()
         self._flush_t = 0.0
         self._flush_wall = self._fsync_wall = time.monotonic()
         self._sync()
@@ -191,9 +247,14 @@ class RunLogger:
                 return
             try:
                 self._fsyncer.shutdown(wait=True)  # the file must outlive a running fsync
-                self._writer.finish()
-                self._sync()
+                try:
+                    self._writer.close()
+                except RuntimeError as e:
+                    raise LogError(f"cannot finish log {self.path}: {self._sink.error or e}") from e
+                os.fsync(self._stream.fileno())
             finally:
+                for channel in self._channels.values():
+                    channel.close()
                 self._stream.close()
                 self._writer = None
                 self._closed = True
@@ -238,21 +299,22 @@ class RunLogger:
         with self._lock:
             if self._writer is None:
                 raise LogError(f"log {self.path} is not open (use open() or a with block)")
+            if self._sink.error is not None:
+                raise LogError(f"cannot write log {self.path}: {self._sink.error}")
             channel = self._channels.get(topic)
             if channel is None:
                 channel = self._register(topic)
             if self.validate:
                 self._check(topic, t, data)
-            seq = self._sequence[channel] = self._sequence[channel] + 1
-            self._writer.add_message(channel, ns, data, ns, seq)
+            channel.log(data, log_time=ns)
             now = time.monotonic()
             if (
                 t - self._flush_t >= self.flush_period
                 or now - self._flush_wall >= self.flush_period
-                or channel in self._flush_at_once
+                or topic in self._flush_at_once
             ):
                 self._flush_t, self._flush_wall = t, now
-                self._writer.flush()
+                self._flush_writer()
                 job = self._fsync_job
                 if now - self._fsync_wall >= self.flush_period and (job is None or job.done()):
                     self._fsync_wall = now  # in the background: write never waits for the disk
@@ -264,8 +326,17 @@ class RunLogger:
             if self._writer is not None:
                 self._sync()
 
+    def _flush_writer(self) -> None:
+        """Close the open chunk and hand it to the file (LogError when the file refuses)."""
+        try:
+            self._writer.flush()
+        except RuntimeError as e:
+            raise LogError(f"cannot write log {self.path}: {self._sink.error or e}") from e
+        if self._sink.error is not None:
+            raise LogError(f"cannot write log {self.path}: {self._sink.error}")
+
     def _sync(self) -> None:
-        self._writer.flush()
+        self._flush_writer()
         os.fsync(self._stream.fileno())
 
     def _register(self, topic: str) -> int:
@@ -275,16 +346,12 @@ class RunLogger:
                 f"unknown log topic {topic!r}: not a project topic (docs/log-topics.md); "
                 "register it first with register_topic(topic, schema_name, schema)"
             )
-        schema_id = self._schema_ids.get(definition.schema_name)
-        if schema_id is None:
-            data = json.dumps(definition.schema, separators=(",", ":")).encode()
-            schema_id = self._writer.register_schema(definition.schema_name, "jsonschema", data)
-            self._schema_ids[definition.schema_name] = schema_id
-        channel = self._writer.register_channel(topic, "json", schema_id)
+        data = json.dumps(definition.schema, separators=(",", ":")).encode()
+        schema = Schema(name=definition.schema_name, encoding="jsonschema", data=data)
+        channel = Channel(topic, schema=schema, message_encoding="json", context=self._context)
         self._channels[topic] = channel
-        self._sequence[channel] = 0
         if definition.flush_at_once:
-            self._flush_at_once.add(channel)
+            self._flush_at_once.add(topic)
         self._definitions[topic] = definition
         return channel
 

@@ -229,7 +229,8 @@ def metadata_from_records(
     for record in records:
         if record.name == METADATA_NAME:
             return decode_metadata(record.metadata, path)
-    if library.startswith("cubix-mission") and not complete:
+    # our logs are written by foxglove-sdk's MCAP writer (cubix-mission's own before)
+    if library.startswith(("cubix-mission", "foxglove-sdk")) and not complete:
         raise LogError(
             f"{path} was cut short before the end of its {METADATA_NAME!r} metadata record "
             "(the run died while opening its log); nothing is recoverable"

@@ -60,7 +60,7 @@ def test_round_trip_every_topic_in_log_time_order(tmp_path):
     i = list(EXAMPLES).index("/drone/d1/state")
     states = reader.read_topic("/drone/d1/state")
     assert [t for t, _ in states] == pytest.approx([0.1 * k + 0.001 * i for k in range(3)])
-    assert [m for _, m in states] == [_at("/drone/d1/state", t) for t, _ in states]
+    assert [m for _, m in states] == [m for tp, _, m in written if tp == "/drone/d1/state"]
     assert reader.read_topic("/drone/zz/tag") == []  # project topic not logged in this run
 
 
@@ -321,3 +321,48 @@ def test_decimator_keeps_an_even_rate():
     assert [gap.due(t) for t in (0.0, 0.05, 0.1, 0.5, 0.55, 0.6)] == [1, 0, 1, 1, 0, 1]
     with pytest.raises(LogError, match="rate_hz must be > 0 Hz, got 0"):
         Decimator(0)
+
+
+def test_a_full_disk_is_a_log_error_and_what_was_flushed_stays_readable(tmp_path, monkeypatch):
+    """The disk fills while the run logs: the write that meets it raises LogError naming
+    the cause (the Rust writer only reports it to its own log), later writes and close
+    raise too, and the chunks already on disk read back as the run's first messages."""
+    import builtins
+    import errno
+
+    import cubix_mission.log as log_module
+
+    class FullDisk:
+        """A real file with room for ``room`` bytes."""
+
+        def __init__(self, f, room):
+            self.f, self.room = f, room
+
+        def write(self, data):
+            if self.f.tell() + len(data) > self.room:
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return self.f.write(data)
+
+        def __getattr__(self, name):
+            return getattr(self.f, name)
+
+    def small_disk(path, mode):
+        return FullDisk(builtins.open(path, mode), 20_000)
+
+    monkeypatch.setattr(log_module, "open", small_disk, raising=False)
+    path = tmp_path / "full.mcap"
+    log = RunLogger(path, metadata=_meta(), flush_period=0.01).open()
+    written = 0
+    with pytest.raises(LogError, match="No space left on device"):
+        for i in range(5000):
+            log.write("/cubix/state", i * 1e-3, _at("/cubix/state", i * 1e-3))
+            written += 1
+    assert 10 < written < 5000
+    with pytest.raises(LogError, match="No space left on device"):
+        log.write("/cubix/state", 9.0, _at("/cubix/state", 9.0))
+    with pytest.raises(LogError, match="No space left on device"):
+        log.close()
+    reader = LogReader(path)
+    got = [m for _, _, m in reader.messages()]
+    assert reader.truncated and 0 < len(got) <= written
+    assert got == [_at("/cubix/state", i * 1e-3) for i in range(len(got))]

@@ -340,10 +340,21 @@ def _log_message(t: float) -> dict:
 def test_a_failing_send_never_stops_the_run_or_the_log(tmp_path, monkeypatch, caplog):
     import foxglove
 
+    original, make_channel = foxglove.Channel.log, LiveView._channel
+    served: set[int] = set()  # the live view's channels (the log writes through its own)
+
     def broken(self, *args, **kwargs):
-        raise RuntimeError("socket on fire")
+        if id(self) in served:
+            raise RuntimeError("socket on fire")
+        return original(self, *args, **kwargs)
+
+    def channel(view, topic):
+        made = make_channel(view, topic)
+        served.add(id(made))
+        return made
 
     monkeypatch.setattr(foxglove.Channel, "log", broken)
+    monkeypatch.setattr(LiveView, "_channel", channel)
     live = LiveLogger(_logger(tmp_path), LiveView(0))
     with live:
         for k in range(3):

@@ -171,8 +171,10 @@ def test_check_json_on_a_broken_an_unflyable_and_a_flyable_mission(tmp_path, cap
     doc = json.loads(capsys.readouterr().out)
     assert doc["valid"] is False and doc["flyable"] is False
     where = {(p["field"], p["line"]) for p in doc["problems"]}
-    assert ("steps[1].parallel.steps[0].hold.duration", 53) in where
-    assert ("colour", 56) in where
+    lines = broken.read_text().splitlines()
+    bad = 1 + next(i for i, line in enumerate(lines) if "duration: -1}" in line)
+    assert ("steps[1].parallel.steps[0].hold.duration", bad) in where
+    assert ("colour", lines.index("colour: red") + 1) in where
     assert all(p["file"] == str(broken) for p in doc["problems"])
 
     unflyable = write_mission(tmp_path)
@@ -180,7 +182,8 @@ def test_check_json_on_a_broken_an_unflyable_and_a_flyable_mission(tmp_path, cap
     doc = json.loads(capsys.readouterr().out)
     assert doc["valid"] is True and doc["flyable"] is False and doc["mission"] == "par"
     (problem,) = doc["problems"]
-    assert problem["field"] == "steps[1]" and problem["line"] == 50
+    parallel = 1 + unflyable.read_text().splitlines().index("  - parallel:")
+    assert problem["field"] == "steps[1]" and problem["line"] == parallel
     assert problem["step"] == "both" and "would drive the body" in problem["message"]
 
     assert main(["check", str(ROOT / "missions" / "outdoor_trees.yaml"), "--json"]) == 0
