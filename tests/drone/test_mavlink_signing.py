@@ -118,7 +118,8 @@ def test_link_with_right_key_flies_wrong_key_is_refused(signed_vehicle, tmp_path
     with pytest.raises(LinkTimeout, match="another key stays silent: check the key"):
         bad.connect()  # the vehicle never answers a peer that has not proven the key
     assert not signed_vehicle.snapshot()["armed"]
-    link = MavlinkLink(url, signing_key_file=right, connect_timeout=3.0, takeoff_height=0.5)
+    # a generous bound: it only matters when the link fails (a loaded machine answers late)
+    link = MavlinkLink(url, signing_key_file=right, connect_timeout=10.0, takeoff_height=0.5)
     link.connect()
     try:
         link.takeoff()
