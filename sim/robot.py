@@ -167,14 +167,15 @@ class SimRobot:
             ``n`` with ``DONE`` when a fault hook acts at the next step), the
             :mod:`sim.control_cycle` stop code (``NOT_SUPPORTED``: nothing ran, the
             world needs its Python step: a fault hook acting now, drones, substeps,
-            a falling payload), the controller kernel's code for ``NEEDS_PYTHON``, and the
-            state read after the last completed tick (None if none ran).
+            a falling payload; a paced world waits for the wall clock after the
+            batch), the controller kernel's code for
+            ``NEEDS_PYTHON``, and the state read after the last completed tick (None if
+            none ran).
         """
         w = self.world
         n = min(n, self._quiet_steps(n), self._steps_before_drones(n))
         if (
             n <= 0
-            or w.real_time_pacing > 0.0
             or w.substeps != 1
             or self.filter is None
             or any(not box.resting for box in w.payloads.values())
@@ -222,6 +223,8 @@ class SimRobot:
         w._first_kick = bool(first_kick[0])
         self._age = float(measured[0])
         self._sample_number = int(measured[1])
+        if done and w.real_time_pacing > 0.0:
+            w._pace()  # the batch ran at once: wait for the wall clock
         return done, code, kernel_code, (self._state(w._now) if done else None)
 
     def command(self, cmd: WinchCommand) -> None:

@@ -47,7 +47,7 @@ class Counting:
         return done, code, kernel_code, state
 
 
-def run(path: Path, how: str, inject: tuple[str, ...] = ()):
+def run(path: Path, how: str, inject: tuple[str, ...] = (), pacing: float = 0.0):
     """Run a mission with compiled cycles of 10 ticks (``"batched"``), of 1 tick
     (``"single"``) or Python ticks only (``"python"``); the body's true state after
     every mission tick, the result and the world's events."""
@@ -55,6 +55,7 @@ def run(path: Path, how: str, inject: tuple[str, ...] = ()):
     wires = [w.name for w in mission.wires]
     faults = [parse_inject(text, wires, []) for text in inject]
     backend, world = backend_for_mission(mission, name="sim", faults=faults)
+    world.real_time_pacing = pacing
     counting = None
     if how != "python":
         backend = counting = Counting(backend, one_tick=how == "single")
@@ -132,3 +133,19 @@ def test_one_tick_calls_give_the_same_run(tmp_path, inject):
     single, python = run(path, "single", (inject,)), run(path, "python", (inject,))
     assert_same(single, python)
     assert single[3].compiled_ticks > 1000
+
+
+def test_a_paced_world_runs_compiled_and_keeps_to_the_wall_clock(tmp_path):
+    """Pacing (protocol links, --realtime, a pause) waits after each compiled batch: the
+    run is the unpaced one to the bit, (nearly) every tick compiled, and it takes at
+    least its simulated time divided by the pacing factor on the wall clock."""
+    import time
+
+    path, factor = hover(tmp_path), 4.0
+    start = time.monotonic()
+    paced = run(path, "batched", pacing=factor)
+    wall = time.monotonic() - start
+    assert paced[1].outcome.value == "succeeded"
+    assert paced[3].compiled_ticks > 0.95 * round(paced[1].duration * 1000)
+    assert wall >= paced[1].duration / factor
+    assert_same(paced, run(path, "batched"))
