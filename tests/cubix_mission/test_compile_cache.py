@@ -43,3 +43,40 @@ def test_once_the_kernels_ran_they_are_reported_cached():
     f.update(OdometrySample(0.0, np.eye(4), np.zeros(3), np.zeros(3)))
     assert kernels_cached()
     assert compile_notice() == "compiled core: cached"
+
+
+def test_a_changed_kernel_source_drops_every_kernel_cache(tmp_path):
+    """A cached kernel keeps the machine code of the kernels it calls from other files:
+    when any kernel source changes, every kernel cache goes (and only kernel caches)."""
+    from cubix_mission.compile_cache import drop_stale_kernels, kernel_sources
+
+    caller, callee, plain = (
+        tmp_path / "cubix_mission" / "control.py",
+        tmp_path / "sim" / "winch.py",
+        tmp_path / "sim" / "notes.py",
+    )
+    for path, text in [(caller, "@njit\ndef f(): pass\n"), (callee, "@njit\ndef g(): pass\n")]:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text)
+    plain.write_text("x = 1\n")
+    assert kernel_sources(tmp_path) == [caller, callee]
+
+    def caches():
+        names = ["control.f-1.py311.nbi", "control.f-1.py311.1.nbc"]
+        made = [caller.parent / "__pycache__" / n for n in names]
+        made += [callee.parent / "__pycache__" / "winch.g-1.py311.nbi"]
+        made += [plain.parent / "__pycache__" / "notes.py311.nbi"]  # not a kernel file's
+        for path in made:
+            path.parent.mkdir(exist_ok=True)
+            path.write_text("cached")
+        return made
+
+    made = caches()
+    assert drop_stale_kernels(tmp_path)  # no stamp yet: nothing known to be current
+    assert [p.exists() for p in made] == [False, False, False, True]
+    made = caches()
+    assert not drop_stale_kernels(tmp_path)  # unchanged sources: the caches stay
+    assert all(p.exists() for p in made)
+    callee.write_text("@njit\ndef g(): return 1\n")  # only the callee's file changes
+    assert drop_stale_kernels(tmp_path)
+    assert [p.exists() for p in made] == [False, False, False, True]
