@@ -1,0 +1,47 @@
+"""The mission YAML loader: libyaml's scanner and parser under our own composer give
+the same data and the same line of every field as the all-Python loader, and keep its
+refusals (aliases, deep nesting) as clean errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from cubix_mission import yamlio
+from cubix_mission.errors import MissionError
+
+ROOT = Path(__file__).resolve().parents[2]
+FILES = sorted((ROOT / "missions").glob("*.yaml")) + [ROOT / "cubix_mission/data/cubix.yaml"]
+
+
+def _python_load(text: str):
+    loader = yamlio._NoAliasLoader(text)
+    try:
+        lines: dict = {}
+        return yamlio._construct(loader.get_single_node(), (), lines, 0, loader), lines
+    finally:
+        loader.dispose()
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
+def test_libyaml_loader_gives_the_python_loaders_data_and_lines(path):
+    assert yamlio._LOADER is not yamlio._NoAliasLoader  # libyaml is there (PyYAML wheels)
+    doc = yamlio.load_yaml(path)
+    data, lines = _python_load(path.read_text())
+    assert doc.data == data and doc.lines == lines
+    assert len(lines) > 20
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("a: &x [1, 2]\nb: *x\n", "m.yaml:2: YAML error: aliases (*name) are not allowed"),
+        ("a: 1\nb:\n  - " + "[" * 5000 + "]" * 5000 + "\n", "m.yaml:3: YAML error"),
+        ("a: 1\n  b: 2\n", "m.yaml:2: YAML error: mapping values are not allowed"),
+    ],
+)
+def test_refusals_name_the_line(text, message):
+    with pytest.raises(MissionError) as e:
+        yamlio.load_yaml("m.yaml", text=text)
+    assert str(e.value).startswith(message)
