@@ -10,6 +10,7 @@ payload actions) and may offer ``truth()``.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 from typing import Any
@@ -21,13 +22,20 @@ __all__ = ["available_backends", "create_backend", "backend_for_mission"]
 GROUP = "cubix_mission.backends"
 
 
+@functools.cache
+def _backend_entry_points() -> tuple:
+    """The group's entry points, read once per process: scanning the installed
+    distributions costs milliseconds, and every mission load asks."""
+    return tuple(entry_points(group=GROUP))
+
+
 def available_backends() -> list[str]:
-    return sorted(ep.name for ep in entry_points(group=GROUP))
+    return sorted(ep.name for ep in _backend_entry_points())
 
 
 def create_backend(name: str, robot, environment, **kw: Any):
     """Build backend ``name``; raises :class:`ConfigError` for an unknown name."""
-    for ep in entry_points(group=GROUP):
+    for ep in _backend_entry_points():
         if ep.name == name:
             return ep.load()(robot, environment, **kw)
     raise ConfigError(

@@ -27,6 +27,7 @@ lost link).
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Callable
@@ -71,9 +72,16 @@ def register_link_type(name: str, factory: LinkFactory) -> None:
     _FACTORIES[name] = factory
 
 
+@functools.cache
+def _link_entry_points() -> tuple:
+    """The installed link types' entry points, read once per process (a scan of the
+    installed distributions costs milliseconds; every drone mission's load asks)."""
+    return tuple(entry_points(group=GROUP))
+
+
 def link_types() -> list[str]:
     """Registered and installed link types."""
-    return sorted({*_FACTORIES, *(ep.name for ep in entry_points(group=GROUP))})
+    return sorted({*_FACTORIES, *(ep.name for ep in _link_entry_points())})
 
 
 def transform_camera_to_body(camera: CameraSpec) -> np.ndarray:
@@ -122,7 +130,7 @@ def create_drone_link(spec: DroneSpec, mission: Mission, world: Any = None) -> D
     """
     factory = _FACTORIES.get(spec.link)
     if factory is None:
-        for ep in entry_points(group=GROUP):
+        for ep in _link_entry_points():
             if ep.name == spec.link:
                 factory = ep.load()
                 break
