@@ -90,8 +90,7 @@ def format_path(parts: Sequence[str | int]) -> str:
 
 
 class _NoAliasComposer(yaml.composer.Composer):
-    """The composer of a safe loader that refuses aliases (and so merge keys and alias
-    bombs)."""
+    """A composer that refuses aliases (and so merge keys and alias bombs)."""
 
     def compose_node(self, parent, index):  # type: ignore[override]
         if self.check_event(yaml.AliasEvent):
