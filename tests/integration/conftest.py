@@ -39,9 +39,22 @@ def shared_dir(tmp_path_factory, worker_id) -> Path:
     return path
 
 
+class SharedLogReader(LogReader):
+    """A session's shared log: each topic is decoded once per worker (the 205 s
+    flying_anchors log's ``/sim/truth`` alone costs about 2 CPU-s to decode, and
+    several tests read it). Its messages are shared: tests only read them."""
+
+    def read_topic(self, topic: str) -> list[tuple[float, dict]]:
+        cache = self.__dict__.setdefault("_decoded_topics", {})
+        if topic not in cache:
+            cache[topic] = super().read_topic(topic)
+        return cache[topic]
+
+
 @pytest.fixture(scope="session")
 def mission_log(shared_dir):
-    """``mission_log(name) -> (exit_code, LogReader)``, each mission run once per session."""
+    """``mission_log(name) -> (exit_code, LogReader)``, each mission run once per session
+    (a :class:`SharedLogReader`: read, never modify, its messages)."""
     cache: dict[str, tuple[int, LogReader]] = {}
 
     def get(name: str):
@@ -57,7 +70,7 @@ def mission_log(shared_dir):
                         code_file.write_text(str(code))
                 finally:
                     fcntl.flock(lock, fcntl.LOCK_UN)
-            cache[name] = (int(code_file.read_text()), LogReader(log))
+            cache[name] = (int(code_file.read_text()), SharedLogReader(log))
         return cache[name]
 
     return get
