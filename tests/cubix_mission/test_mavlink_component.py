@@ -23,7 +23,7 @@ from drone.mavlink_protocol import mavlink2
 from drone.mavlink_signing import SigningKey, install_signing
 from drone.mavlink_signing_state import SigningState
 from tests.cubix_mission.mission.helpers import FRAME, FRAME_START, run
-from tests.drone.mavlink_gcs import Gcs
+from tests.drone.mavlink_gcs import Gcs, mavsdk_system
 
 pytestmark = pytest.mark.slow  # on wall time (sockets, a real-time run): scheduled first
 
@@ -218,36 +218,30 @@ def test_with_signing_only_signed_commands_are_taken(tmp_path):
 
 
 def test_mavsdk_sees_the_run_and_safe_stops_it(tmp_path):
-    mavsdk = pytest.importorskip("mavsdk", minversion="4.0")
+    pytest.importorskip("mavsdk", minversion="4.0")
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.telemetry import Telemetry
 
     component = MavlinkComponent("udpin:127.0.0.1:0", system_id=SYSID)
     gated = GatedRun(tmp_path, component)
-    sdk = mavsdk.Mavsdk(
-        mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
-    )
     try:
-        assert sdk.add_any_connection(f"udpout://127.0.0.1:{component.port}") == 0
-        system = sdk.first_autopilot(5.0)
-        assert system is not None
-        telemetry, action = Telemetry(system), Action(system)
-        deadline = time.monotonic() + 3.0
-        ned = telemetry.position_velocity_ned()
-        while not math.isfinite(ned.position.down_m) and time.monotonic() < deadline:
-            time.sleep(0.05)
+        with mavsdk_system(component.port) as system:
+            telemetry, action = Telemetry(system), Action(system)
+            deadline = time.monotonic() + 3.0
             ned = telemetry.position_velocity_ned()
-        z = gated.executor.ctx.state.position_in_world[2]
-        assert 0.14 < z < 0.19 and ned.position.down_m == pytest.approx(-z, abs=1e-6)
-        gated.open_on_command()
-        action.terminate()  # MAV_CMD_DO_FLIGHTTERMINATION: raises unless ACCEPTED
-        result = gated.finish()
-        assert result.outcome is RunOutcome.FAILED
-        assert result.message == "step up failed: safe stop commanded from mavlink"
-        assert gated.executor.ctx.safe_stopped
+            while not math.isfinite(ned.position.down_m) and time.monotonic() < deadline:
+                time.sleep(0.05)
+                ned = telemetry.position_velocity_ned()
+            z = gated.executor.ctx.state.position_in_world[2]
+            assert 0.14 < z < 0.19 and ned.position.down_m == pytest.approx(-z, abs=1e-6)
+            gated.open_on_command()
+            action.terminate()  # MAV_CMD_DO_FLIGHTTERMINATION: raises unless ACCEPTED
+            result = gated.finish()
+            assert result.outcome is RunOutcome.FAILED
+            assert result.message == "step up failed: safe stop commanded from mavlink"
+            assert gated.executor.ctx.safe_stopped
     finally:
         gated.close()
-        sdk.destroy()
         component.close()
 
 

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
+
+import pytest
 
 from drone.mavlink_protocol import mavlink2, open_connection
 from sim.mavlink_vehicle import EARTH_RADIUS
@@ -89,3 +92,20 @@ def lat_lon_e7(home, north: float, east: float) -> tuple[int, int]:
     lat = lat0 + math.degrees(north / EARTH_RADIUS)
     lon = lon0 + math.degrees(east / (EARTH_RADIUS * math.cos(math.radians(lat0))))
     return int(round(lat * 1e7)), int(round(lon * 1e7))
+
+
+@contextlib.contextmanager
+def mavsdk_system(port: int):
+    """A MAVSDK ground station on ``udpout://127.0.0.1:PORT`` and the autopilot it found
+    within 5 s (the test skips without MAVSDK 4); the SDK is destroyed on the way out."""
+    mavsdk = pytest.importorskip("mavsdk", minversion="4.0")
+    sdk = mavsdk.Mavsdk(
+        mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
+    )
+    try:
+        assert sdk.add_any_connection(f"udpout://127.0.0.1:{port}") == 0
+        system = sdk.first_autopilot(5.0)
+        assert system is not None
+        yield system
+    finally:
+        sdk.destroy()

@@ -21,6 +21,7 @@ from drone.mavlink_protocol import mavlink2, open_connection
 from sim.drones import SimDrone
 from sim.mavlink_params import float_from_int32, int32_from_float
 from sim.mavlink_vehicle import SimMavlinkVehicle
+from tests.drone.mavlink_gcs import mavsdk_system
 
 m = mavlink2
 TELEMETRY = {
@@ -145,18 +146,12 @@ def test_parameter_protocol():
 
 @pytest.mark.slow
 def test_mavsdk_connects_arms_and_flies_offboard(sim_drone_cli):
-    mavsdk = pytest.importorskip("mavsdk", minversion="4.0")
+    pytest.importorskip("mavsdk", minversion="4.0")
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.offboard import Offboard, VelocityBodyYawspeed
     from mavsdk.plugins.telemetry import Telemetry
 
-    sdk = mavsdk.Mavsdk(
-        mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
-    )
-    try:
-        assert sdk.add_any_connection(f"udpout://127.0.0.1:{sim_drone_cli}") == 0
-        system = sdk.first_autopilot(5.0)
-        assert system is not None
+    with mavsdk_system(sim_drone_cli) as system:
         telemetry, action, offboard = Telemetry(system), Action(system), Offboard(system)
         deadline = time.monotonic() + 5.0
         while not telemetry.health().is_armable and time.monotonic() < deadline:
@@ -176,5 +171,3 @@ def test_mavsdk_connects_arms_and_flies_offboard(sim_drone_cli):
         assert telemetry.armed()
         assert not math.isnan(telemetry.position().latitude_deg)
         offboard.stop()
-    finally:
-        sdk.destroy()

@@ -31,7 +31,7 @@ import pytest
 
 from sim.drones import SimDrone
 from sim.mavlink_vehicle import SimMavlinkVehicle
-from tests.drone.mavlink_gcs import lat_lon_e7
+from tests.drone.mavlink_gcs import lat_lon_e7, mavsdk_system
 
 pytestmark = pytest.mark.slow
 
@@ -53,17 +53,11 @@ def _wait(condition, timeout: float) -> bool:
 
 
 def test_mavsdk_mission_raw_and_return_to_launch(vehicle):
-    mavsdk = pytest.importorskip("mavsdk", minversion="4.0")
+    pytest.importorskip("mavsdk", minversion="4.0")
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
 
-    sdk = mavsdk.Mavsdk(
-        mavsdk.Configuration.create_with_component_type(mavsdk.ComponentType.GROUND_STATION)
-    )
-    try:
-        assert sdk.add_any_connection(f"udpout://127.0.0.1:{vehicle.port}") == 0
-        system = sdk.first_autopilot(5.0)
-        assert system is not None
+    with mavsdk_system(vehicle.port) as system:
         mission, action = MissionRaw(system), Action(system)
         x, y = lat_lon_e7(vehicle.home, 1.0, 0.0)
         items = [
@@ -90,8 +84,6 @@ def test_mavsdk_mission_raw_and_return_to_launch(vehicle):
         s = vehicle.snapshot()
         assert not s["flying"] and s["sub_mode"] == 3
         np.testing.assert_allclose(s["position_in_world"][:2], 0.0, atol=0.25)
-    finally:
-        sdk.destroy()
 
 
 class _MavProxy:
