@@ -43,10 +43,10 @@ def skew(v: ArrayLike) -> Array:
 def _floats3x3(R: ArrayLike) -> list[list[float]]:
     """The nine entries of a 3x3 matrix as Python floats (scalar arithmetic on them is
     several times faster than indexing a small numpy array, with the same IEEE results)."""
-    rows = np.asarray(R, dtype=float).tolist()
-    if len(rows) != 3 or any(len(r) != 3 for r in rows):
-        raise ConfigError(f"a rotation matrix must be 3x3, got {np.shape(R)}")
-    return rows
+    a = np.asarray(R, dtype=float)
+    if a.shape != (3, 3):
+        raise ConfigError(f"a rotation matrix must be 3x3, got {a.shape}")
+    return a.tolist()
 
 
 def matrix_from_rpy(rpy: ArrayLike) -> Array:

@@ -55,3 +55,10 @@ def test_rpy_is_scipy_intrinsic_zyx_both_ways():
     # gimbal lock: the yaw carries the whole rotation about z
     R = matrix_from_rpy([0.0, math.pi / 2, 0.4])
     np.testing.assert_allclose(matrix_from_rpy(rpy_from_matrix(R)), R, atol=1e-9)
+
+
+@pytest.mark.parametrize("bad", [np.eye(4), np.eye(3)[:, :2], [1.0, 2.0, 3.0]])
+def test_a_matrix_that_is_not_3x3_is_refused(bad):
+    for convert in (quat_xyzw_from_matrix, rpy_from_matrix):
+        with pytest.raises(ConfigError, match="must be 3x3"):
+            convert(bad)
