@@ -351,15 +351,16 @@ def test_a_full_disk_is_a_log_error_and_what_was_flushed_stays_readable(tmp_path
 
     monkeypatch.setattr(log_module, "open", small_disk, raising=False)
     path = tmp_path / "full.mcap"
-    log = RunLogger(path, metadata=_meta(), flush_period=0.01).open()
+    log = RunLogger(path, metadata=_meta(), flush_period=0.05).open()
     written = 0
     with pytest.raises(LogError, match="No space left on device"):
         for i in range(5000):
             log.write("/cubix/state", i * 1e-3, _at("/cubix/state", i * 1e-3))
             written += 1
     assert 10 < written < 5000
+    t = written * 1e-3  # the failed write's time: no flush is due, the write itself refuses
     with pytest.raises(LogError, match="No space left on device"):
-        log.write("/cubix/state", 9.0, _at("/cubix/state", 9.0))
+        log.write("/cubix/state", t, _at("/cubix/state", t))
     with pytest.raises(LogError, match="No space left on device"):
         log.close()
     reader = LogReader(path)
