@@ -81,6 +81,7 @@ __all__ = [
     "winch_params_from",
     "paid_out_from_encoder",
     "radius_ratio",
+    "layered_radius_ratio",
     "backdrive_gain",
 ]
 
@@ -141,14 +142,22 @@ def winch_params_from(
 
 
 @njit(cache=True)
+def layered_radius_ratio(radius, growth, capacity, paid_out):
+    """``r / r_0`` [-] of the description's layered drum (bare radius ``radius`` [m],
+    growth [m^2/m], ``capacity`` [m] of wire) with ``paid_out`` [m] off it: the law
+    :meth:`WinchParams.radius_at` states (1 for a constant radius)."""
+    if growth == 0.0:
+        return 1.0
+    wound = max(capacity - paid_out, 0.0)
+    return math.sqrt(1.0 + growth * wound / (radius * radius))
+
+
+@njit(cache=True)
 def radius_ratio(winch_params, paid_out):
     """``r / r_0`` [-] of a drum with ``paid_out`` [m] of its wire off (1: constant radius)."""
-    c = winch_params[WP_GROWTH]
-    if c == 0.0:
-        return 1.0
-    r0 = winch_params[WP_RADIUS]
-    wound = max(winch_params[WP_CAPACITY] - paid_out, 0.0)
-    return math.sqrt(1.0 + c * wound / (r0 * r0))
+    return layered_radius_ratio(
+        winch_params[WP_RADIUS], winch_params[WP_GROWTH], winch_params[WP_CAPACITY], paid_out
+    )
 
 
 @njit(cache=True)

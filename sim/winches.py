@@ -58,6 +58,7 @@ from numpy.typing import ArrayLike, NDArray
 from cubix_mission.constants import PAYOUT_TENSION
 from cubix_mission.interfaces import WinchMode
 from cubix_mission.robot import WinchParams
+from cubix_mission.winch import layered_radius_ratio
 
 __all__ = ["WinchBank", "compute_drum_forces"]
 
@@ -124,12 +125,8 @@ def drum_radius_ratio(L0, drum, params, i):
 def _firmware_radius_ratio(L0, drum, params, i):
     """``r / r_0`` of drum ``i`` by the description's law (the firmware's eq. 3 for the
     PAYOUT back-tension; 1 for a constant-radius description)."""
-    c = params[P_MODEL_GROWTH]
-    if c == 0.0:
-        return 1.0
-    r0 = params[P_RADIUS]
-    wound = max(params[P_CAPACITY] - (L0[i] + drum[DRUM_PAID_OFFSET, i]), 0.0)
-    return math.sqrt(1.0 + c * wound / (r0 * r0))
+    paid = L0[i] + drum[DRUM_PAID_OFFSET, i]
+    return layered_radius_ratio(params[P_RADIUS], params[P_MODEL_GROWTH], params[P_CAPACITY], paid)
 
 
 @njit(cache=True)
