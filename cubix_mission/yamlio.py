@@ -90,15 +90,28 @@ def format_path(parts: Sequence[str | int]) -> str:
 
 
 class _NoAliasComposer(yaml.composer.Composer):
-    """A composer that refuses aliases (and so merge keys and alias bombs)."""
+    """A composer that refuses aliases (and so merge keys and alias bombs) and
+    nesting deeper than :data:`MAX_DEPTH`, at the line where it happens: the
+    composer recurses once per level, and libyaml only bounds nesting from 0.2.6
+    on, so without this bound a deep file ends in a RecursionError with no line."""
+
+    _depth = 0
 
     def compose_node(self, parent, index):  # type: ignore[override]
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent):
             raise yaml.MarkedYAMLError(
                 "while composing", None, "aliases (*name) are not allowed", event.start_mark
             )
-        return super().compose_node(parent, index)
+        if self._depth > MAX_DEPTH:
+            raise yaml.MarkedYAMLError(
+                "while composing", None, f"nesting deeper than {MAX_DEPTH} levels", event.start_mark
+            )
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
 class _NoAliasLoader(_NoAliasComposer, yaml.SafeLoader):
@@ -117,7 +130,7 @@ if _CParser is not None:
     ):
         """:class:`_NoAliasLoader` with libyaml's scanner and parser (3.5x faster on a
         mission file, the same nodes and lines): the composition stays in Python, so
-        the alias refusal holds, and libyaml refuses nesting beyond its own limit."""
+        the alias and depth refusals hold whichever libyaml is installed."""
 
         def __init__(self, stream):
             _CParser.__init__(self, stream)

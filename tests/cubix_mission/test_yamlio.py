@@ -4,6 +4,7 @@ refusals (aliases, deep nesting) as clean errors."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -36,12 +37,25 @@ def test_libyaml_loader_gives_the_python_loaders_data_and_lines(path):
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("a: &x [1, 2]\nb: *x\n", "m.yaml:2: YAML error: aliases (*name) are not allowed"),
-        ("a: 1\nb:\n  - " + "[" * 5000 + "]" * 5000 + "\n", "m.yaml:3: YAML error"),
+        ("a: &x [1, 2]\nb: *x\n", r"m.yaml:2: YAML error: aliases \(\*name\) are not allowed"),
+        (
+            "a: 1\nb:\n  - " + "[" * 5000 + "]" * 5000 + "\n",
+            # libyaml >= 0.2.6 refuses first (its own bound, while scanning ahead)
+            r"m.yaml:3: YAML error: (nesting deeper than 40 levels|exceeded maximum nesting)",
+        ),
+        (
+            "a: 1\n" + "".join(f"{' ' * i}k{i}:\n" for i in range(60)) + " " * 60 + "v: 1\n",
+            "m.yaml:42: YAML error: nesting deeper than 40 levels",  # k40: level 41
+        ),
         ("a: 1\n  b: 2\n", "m.yaml:2: YAML error: mapping values are not allowed"),
     ],
 )
-def test_refusals_name_the_line(text, message):
+@pytest.mark.parametrize("loader", ["libyaml", "python"])
+def test_refusals_name_the_line(text, message, loader, monkeypatch):
+    """The same refusal at the same line with libyaml's parser or PyYAML's own: a
+    libyaml without a nesting bound (0.2.5) must not end in a RecursionError."""
+    if loader == "python":
+        monkeypatch.setattr(yamlio, "_LOADER", yamlio._NoAliasLoader)
     with pytest.raises(MissionError) as e:
         yamlio.load_yaml("m.yaml", text=text)
-    assert str(e.value).startswith(message)
+    assert re.match(message, str(e.value)), str(e.value)
