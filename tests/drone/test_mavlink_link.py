@@ -131,10 +131,11 @@ def test_force_disarm_in_the_air_drops_the_drone(vehicle):
         assert height == pytest.approx(0.6, abs=0.08) and drone.flying
         link.command_long(m.MAV_CMD_COMPONENT_ARM_DISARM, 0.0, FORCE_DISARM)
         fastest, t0 = 0.0, time.monotonic()
-        while drone.flying and time.monotonic() - t0 < 2.0:
+        # until touchdown ends the fall (``flying`` turns false already below 1 mm)
+        while drone.phase != "idle" and time.monotonic() - t0 < 2.0:
             fastest = max(fastest, -float(drone.state.velocity_in_world[2]))
             time.sleep(0.004)
-        assert not drone.flying and not drone.armed
+        assert not drone.flying and not drone.armed and drone.phase == "idle"
         assert drone.state.position_in_world[2] == 0.0
         # a free fall: up to sqrt(2 g h) = 3.4 m/s before impact (a landing is 1 m/s)
         assert 2.5 < fastest <= math.sqrt(2 * 9.80665 * height) + 1e-9
