@@ -24,3 +24,15 @@ def test_escaping_errors_map_to_exit_codes(monkeypatch, capsys, error, code):
     monkeypatch.setattr(cli, "_check", fail)
     assert cli.main(["check", "missions/frame_8wire.yaml"]) == code
     assert f"error: {error}" in capsys.readouterr().err
+
+
+def test_python_dash_m_is_the_command(monkeypatch, capsys):
+    """``python -m cubix_mission check`` is ``cubix-mission check``: same exit code for
+    a broken mission (2), and the error names the file."""
+    import runpy
+
+    monkeypatch.setattr("sys.argv", ["cubix_mission", "check", "no/such/mission.yaml"])
+    with pytest.raises(SystemExit) as e:
+        runpy.run_module("cubix_mission", run_name="__main__")
+    assert e.value.code == 2
+    assert "no/such/mission.yaml" in capsys.readouterr().err
