@@ -40,6 +40,23 @@ class Client:
         self.send(text)
         return self.sock.recv(4096).decode("ascii")
 
+    def ask_after_flood(self, text: str, quiet: float = 0.2) -> str:
+        """The answer to ``text`` when replies to earlier datagrams may still be on the
+        way: the server answers in order, so its answer is the last reply before a
+        ``quiet`` pause (a drain alone loses that race on a loaded machine)."""
+        self.drain()
+        self.send(text)
+        reply = self.sock.recv(4096)
+        self.sock.settimeout(quiet)
+        try:
+            for _ in range(100):
+                reply = self.sock.recv(4096)
+        except TimeoutError:
+            pass
+        finally:
+            self.sock.settimeout(self.timeout)
+        return reply.decode("ascii")
+
     def drain(self) -> None:
         self.sock.setblocking(False)
         try:
@@ -112,8 +129,8 @@ def test_flood_leaves_server_answering_and_drone_still(server):
             time.sleep(0.005)
         assert server.datagrams >= FLOOD + 1
         _alive(server)
-        assert owner.ask("battery?") == "100"
-        assert stranger.ask("battery?") == NOT_CONTROLLER
+        assert owner.ask_after_flood("battery?") == "100"
+        assert stranger.ask_after_flood("battery?") == NOT_CONTROLLER
         d = server.drone
         assert not d.flying and not d.armed and server.pending is None
         np.testing.assert_allclose(d.state.position_in_world, before, atol=1e-9)
