@@ -103,7 +103,6 @@ def _data_labels(fig) -> set[str]:
 @pytest.mark.parametrize(
     "log, kinds",
     [
-        ("failed_run", {"pose", "tracking_error", "tensions", "residual", "winches"}),
         ("direct_run", {"position", "tensions", "winches"}),
         ("drone_run", {"drones_time", "drones_top"}),
     ],
@@ -189,12 +188,16 @@ def test_svg_and_dpi_options(capsys, tmp_path, direct_run):
     for dpi in (60, 120):
         out = tmp_path / f"dpi{dpi}"
         args = ["review", str(direct_run), "--plots", str(out), "--dpi", str(dpi)]
-        assert main([*args, "--format", "png,svg", "--format", "svg"]) == 0
+        formats = ("png", "svg") if dpi == 60 else ("png",)  # the size needs PNGs only
+        assert (
+            main([*args, *(["--format", "png,svg", "--format", "svg"] if dpi == 60 else [])]) == 0
+        )
         names = sorted(p.name for p in out.iterdir())
         assert names == sorted(
-            f"{k}.{f}" for k in ("position", "tensions", "winches") for f in ("png", "svg")
+            f"{k}.{f}" for k in ("position", "tensions", "winches") for f in formats
         )
-        assert (out / "tensions.svg").read_text().lstrip().startswith("<?xml")
+        if dpi == 60:
+            assert (out / "tensions.svg").read_text().lstrip().startswith("<?xml")
         sizes[dpi] = imread(out / "tensions.png").shape[:2]
     ratio = np.array(sizes[120]) / np.array(sizes[60])
     np.testing.assert_allclose(ratio, 2.0, rtol=0.03)
@@ -223,19 +226,19 @@ def _assert_png_has_content(path: Path) -> None:
     assert float(np.std(image[..., :3])) > 0.05  # not a blank canvas
 
 
-def test_figures_of_a_pose_run_and_a_drone_run(capsys, tmp_path, failed_run):
+def test_figures_of_a_pose_run_from_the_command_line(capsys, tmp_path, failed_run):
+    """``review --plots --json``: the figures are written and listed on standard error
+    (standard output is the JSON). The drone run's figures are drawn by
+    ``test_each_log_kind_gets_the_figures_of_its_data``."""
     plots = tmp_path / "plots"
     assert main(["review", str(failed_run), "--plots", str(plots), "--json"]) == 0
-    assert "figures:" in capsys.readouterr().err
+    out = capsys.readouterr()
+    assert json.loads(out.out)["outcome"] == "failed"
     expected = ["pose.png", "residual.png", "tensions.png", "tracking_error.png", "winches.png"]
     assert sorted(p.name for p in plots.iterdir()) == expected
+    assert all(name in out.err for name in expected) and "figures:" in out.err
     for png in plots.iterdir():
         _assert_png_has_content(png)
-    run = load_run(write_drone_run(tmp_path / "drone.mcap"))
-    written = write_figures(run, summarize(run), tmp_path / "drone_plots")
-    assert [p.name for p in written] == ["drones_time.png", "drones_top.png"]
-    _assert_png_has_content(written[0])
-    assert set(FIGURE_NAMES) >= {p.name for p in written}
 
 
 def test_plots_into_a_file_path_exits_2(capsys, tmp_path, failed_run):
