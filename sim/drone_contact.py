@@ -1,7 +1,7 @@
 """Drones that can hit things: 2D contact in the horizontal plane (pymunk), 1D vertically.
 
 :class:`DroneContact` is owned by :class:`sim.fleet.DroneFleet` and runs after the
-drones' own steps (every 5 ms). The drone's dynamics (:mod:`sim.drones`) stay as
+drones' own steps (every 10 ms). The drone's dynamics (:mod:`sim.drones`) stay as
 they are; contact only corrects what they produced:
 
 - **Horizontal (pymunk).** Each drone is a dynamic circle of radius
@@ -72,8 +72,9 @@ class DroneContactConfig:
             (assumption: what the thin guards survive).
         slop: penetration pymunk leaves uncorrected [m].
         correction: fraction of a penetration beyond ``slop`` pymunk removes per
-            step [-] (its default is 10 % per 1/60 s step, 3 % per 5 ms step: a
-            drone pushing on would settle 2 mm deep).
+            drone step [-] (36 % per 10 ms step, the rate of 20 % per 5 ms; pymunk's
+            default is 10 % per 1/60 s step, 6 % per 10 ms: a drone pushing on
+            would settle 2 mm deep).
         iterations: pymunk solver iterations per step.
         post_size: edge of a frame's square corner posts [m] (assumption).
     """
@@ -84,7 +85,7 @@ class DroneContactConfig:
     friction: float = 0.3
     crash_speed: float = 1.0
     slop: float = 0.001
-    correction: float = 0.2
+    correction: float = 0.36
     iterations: int = 10
     post_size: float = 0.04
 

@@ -70,7 +70,7 @@ class SimDroneConfig:
     odometry_velocity_noise: float = 0.01
     camera_position_in_body: tuple[float, float, float] = (0.05, 0.0, 0.0)
     camera_pitch: float = 0.0
-    step: float = 0.005
+    step: float = 0.010
 
     def __post_init__(self) -> None:
         positive = (

@@ -1,7 +1,8 @@
 """The drones of a :class:`sim.world.SimWorld`: stepping, seeded streams, links, faults.
 
 The world owns one :class:`DroneFleet`. Drones are stepped every ``config.step``
-of simulated time (5 ms: their dynamics are slow next to the body's), after the
+of simulated time (10 ms: their velocity loop's 0.25 s and yaw's 0.15 s time constants
+are 15-25 steps, and the 1 kHz body's physics is far faster), after the
 body's physics; the wire models of :mod:`sim.wrap` run just before them, so the
 back-tension and tether a drone feels are those of the current geometry. After
 their own steps :class:`sim.drone_contact.DroneContact` (the fleet's pymunk space,

@@ -50,7 +50,7 @@ class WorldDronesMixin:
     ):
         """Put a drone on the ground at ``position_in_world`` (z: where it rests) [m, rad].
 
-        The world steps it every ``config.step`` (5 ms) after the body's physics;
+        The world steps it every ``config.step`` (10 ms) after the body's physics;
         its gusts, odometry drift and image noise come from child streams of the
         run seed (:mod:`sim.fleet`). ``config`` is a :class:`sim.drones.SimDroneConfig`;
         or give some of its fields as keywords. Returns the :class:`sim.drones.SimDrone`.

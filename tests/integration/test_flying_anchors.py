@@ -106,8 +106,11 @@ def test_flying_anchors_mission(mission_log):
     assert min(clearance) >= CLEARANCE - CLEARANCE_TOLERANCE
     # the tag-based estimate against the truth
     pillars = {p.name: p for p in mission.environment.pillars}
+    # (up to the landing, which descends below the tags and dead-reckons 1.7 m on the
+    # drone's odometry: measured up to 6.6 cm there, bounded at 6 % of the descent)
+    landing = win["land_both"][0]
     for drone in mission.drones:
-        errors = []
+        errors, blind = [], []
         for time, m in reader.read_topic(f"/drone/{drone.name}/tag"):
             e = m["estimate"]
             if not e["ok"]:
@@ -115,14 +118,16 @@ def test_flying_anchors_mission(mission_log):
             origin = pillars[e["frame"][len("pillar/") :]].position
             estimate = np.asarray(e["position"]) + [origin[0], origin[1], 0.0]
             true = next(d for d in at(time)["drones"] if d["name"] == drone.name)["position"]
-            errors.append(float(np.linalg.norm(estimate - true)))
+            (errors if time < landing else blind).append(float(np.linalg.norm(estimate - true)))
         errors = np.array(errors)
         print(
             f"{drone.name}: estimate error median {np.median(errors) * 100:.1f} cm, "
-            f"p95 {np.percentile(errors, 95) * 100:.1f} cm, max {errors.max() * 100:.1f} cm"
+            f"p95 {np.percentile(errors, 95) * 100:.1f} cm, max {errors.max() * 100:.1f} cm; "
+            f"landing max {max(blind) * 100:.1f} cm"
         )
-        assert len(errors) > 1000
+        assert len(errors) > 1000 and len(blind) >= 5
         assert np.percentile(errors, 95) < ESTIMATE_P95 and errors.max() < ESTIMATE_MAX
+        assert max(blind) < 0.06 * 1.7
     # CubiX moves up/down and left/right by the amounts the tension targets ask
     robot = load_robot("cubix")
     anchors = [w.anchor_position for w in mission.wires]

@@ -29,15 +29,16 @@ from sim.drone_contact import TELLO_RADIUS, DroneContactConfig
 from sim.drones import SimDroneConfig
 from sim.fleet import DroneFleet
 
-H = 0.005
+H = SimDroneConfig().step  #: the stub world's step: the drones' own
+RECORDED_STEP = 0.005  #: the step of the recorded free flight
 R = TELLO_RADIUS
 SLOP = DroneContactConfig().slop
 DATA = Path(__file__).parent / "data" / "drone_free_flight.npz"
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def stub_world(env: Environment, seed: int = 7) -> SimpleNamespace:
-    world = SimpleNamespace(dt=H, environment=env, seed=seed, t=0.0, events=[])
+def stub_world(env: Environment, seed: int = 7, dt: float = H) -> SimpleNamespace:
+    world = SimpleNamespace(dt=dt, environment=env, seed=seed, t=0.0, events=[])
     world.now = lambda: world.t
     return world
 
@@ -78,8 +79,9 @@ def hovering(env: Environment, drones=(("d", (0.0, 0.0, 0.0)),), seed=7, **confi
 
 def free_flight(fleet: DroneFleet, world, seconds: float = 12.0) -> np.ndarray:
     """The recorded scenario: two drones take off, then weave (gusts and drift on)."""
-    a = fleet.add("a", (0.0, 0.0, 0.0), 0.0)
-    b = fleet.add("b", (0.0, 1.0, 0.0), 0.5)
+    config = SimDroneConfig(step=world.dt)
+    a = fleet.add("a", (0.0, 0.0, 0.0), 0.0, config)
+    b = fleet.add("b", (0.0, 1.0, 0.0), 0.5, config)
     a.takeoff()
     b.takeoff()
     rows, touched = [], []
@@ -111,7 +113,7 @@ def test_without_contact_the_trajectory_is_the_pre_contact_models():
     face = float(by[near].max()) + R + 0.015
     close = pillar("close", 1.8, face + 0.35)
     env = Environment(pillars=(pillar("p", 2.0, 0.0), close))
-    world = stub_world(env)
+    world = stub_world(env, dt=RECORDED_STEP)
     got = free_flight(DroneFleet(world), world)
     clearance = min(gap(close, xy) for xy in got[:, 7:9])
     assert 0.005 < clearance < 0.03
@@ -220,7 +222,8 @@ def test_contact_and_crash_are_deterministic():
             (("a", (0.0, 0.0, 0.0)), ("b", (0.0, 0.5, 0.0))),
             seed=seed,
         )
-        advance(fleet, world, 2.5, {"a": [1.5, 0.1, 0.0], "b": [0.6, -0.4, 0.0]})
+        # a flies into b's path: they meet at 1.6 m/s, both crash (seeds 3 and 4)
+        advance(fleet, world, 2.5, {"a": [0.0, 1.2, 0.0], "b": [0.6, -0.4, 0.0]})
         states = [fleet.drones[n].state for n in ("a", "b")]
         return np.concatenate([[*s.position_in_world, *s.velocity_in_world] for s in states]), [
             (e["kind"], e["drone"], e.get("other")) for e in world.events
