@@ -357,16 +357,17 @@ class Reader:
     def check_number(self, value, key, *, lo=None, hi=None, lo_open=False, integer=False, unit=""):
         """``value`` as a float (an int with ``integer``) within ``[lo, hi]`` [unit]
         (``(lo, hi]`` with ``lo_open``); an unstated bound is +-:data:`MAX_MAGNITUDE`."""
-        u = f" {unit}" if unit else ""
+        u = f" {unit}" if unit else ""  # "must be <= 3600 s"
+        what = f" [{unit}]" if unit else ""  # "expected a number [s]", as vectors say
         if isinstance(value, bool) or not isinstance(value, int | float):
             got = f"{_kind(value)} {_show(value)}{_hint(value)}"
-            self.error(f"expected a number{u}, got {got}", key)
+            self.error(f"expected a number{what}, got {got}", key)
             return None
         if integer and not isinstance(value, int):
             self.error(f"expected a whole number, got {_show(value)}", key)
             return None
         if isinstance(value, float) and not math.isfinite(value):
-            self.error(f"expected a finite number{u}, got {value!r}", key)
+            self.error(f"expected a finite number{what}, got {value!r}", key)
             return None
         lo_bound = -MAX_MAGNITUDE if lo is None else lo
         hi_bound = MAX_MAGNITUDE if hi is None else hi
