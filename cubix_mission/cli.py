@@ -34,7 +34,7 @@ from cubix_mission.live import add_live_arguments, live_fields, pace_real_time, 
 from cubix_mission.operator import OperatorInputs, add_operator_arguments
 from cubix_mission.plan_cli import add_plan_parser, run_plan
 from cubix_mission.review.report import add_review_parser, run_review
-from cubix_mission.run_summary import finished_event, print_summary
+from cubix_mission.run_summary import finished_event, print_summary, started_line
 from cubix_mission.stop_signals import STOP_SIGNALS, StartupInterrupted, startup_signal
 from cubix_mission.sweep_cli import add_sweep_parser, run_sweep_command
 
@@ -440,11 +440,8 @@ def _execute(args, mission, backend, world, logger, path, backend_name, observer
             **inputs.fields(),  # with --mavlink: where it serves
         )
     elif not args.quiet:
-        print(
-            f"running {mission.name} ({len(mission.steps)} steps) on {backend_name}, "
-            f"seed {mission.seed}; log: {path}",
-            flush=True,
-        )
+        line = started_line(mission.name, len(mission.steps), backend_name, mission.seed, path)
+        print(line, flush=True)
     return executor.run()
 
 

@@ -1,11 +1,16 @@
-"""The end of a run on the console: the summary lines and ``run --json``'s
-``run_finished`` event (docs/cli.md)."""
+"""The start and end of a run on the console: its first line, the summary lines and
+``run --json``'s ``run_finished`` event (docs/cli.md)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["finished_event", "print_summary"]
+__all__ = ["started_line", "finished_event", "print_summary"]
+
+
+def started_line(mission: str, steps: int, backend: str, seed: int, log) -> str:
+    """The line ``run`` prints before the first step (``run --json``: ``run_started``)."""
+    return f"running {mission} ({steps} steps) on {backend}, seed {seed}; log: {log}"
 
 
 def finished_event(result, code: int, path: Path) -> dict:

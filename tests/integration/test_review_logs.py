@@ -111,23 +111,28 @@ def test_summary_agrees_with_the_raw_topics(capsys, mission_log, name):
         assert doc["timing"]["solve_time_us"] is None and doc["unrealised_wrench"] is None
 
 
-@pytest.mark.parametrize(
-    ("name", "expected"),
-    [
-        (
-            "frame_8wire",
-            ["pose.png", "residual.png", "tensions.png", "tracking_error.png", "winches.png"],
-        ),
-        ("outdoor_trees", ["position.png", "tensions.png", "winches.png"]),
-    ],
-)
+FIGURE_CASES = [
+    (
+        "frame_8wire",
+        ["pose.png", "residual.png", "tensions.png", "tracking_error.png", "winches.png"],
+    ),
+    ("outdoor_trees", ["position.png", "tensions.png", "winches.png"]),
+]
+
+
+@pytest.mark.parametrize(("name", "expected"), FIGURE_CASES)
 def test_figures_for_each_mission_type(capsys, tmp_path, mission_log, name, expected):
     from matplotlib.image import imread
+
+    from tests.integration.test_doc_samples import review_sample_differences, review_samples
 
     _, reader = mission_log(name)
     capsys.readouterr()
     assert main(["review", str(reader.path), "--plots", str(tmp_path), "--dpi", "50"]) == 0
-    assert f"{name}: SUCCEEDED" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert f"{name}: SUCCEEDED" in printed
+    for sample in review_samples(name):  # the docs' review of this mission's run
+        assert not review_sample_differences(sample, printed, str(reader.path)), sample.where
     assert sorted(p.name for p in tmp_path.iterdir()) == expected
     for png in tmp_path.iterdir():
         image = imread(png)
