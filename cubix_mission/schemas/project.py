@@ -190,7 +190,7 @@ MISSION_FAULT = _topic(
     "cubix_mission.MissionFault",
     "Faults and notable events detected during the run.",
     {
-        "kind": _str("fault kind, e.g. odometry_lost, tension_saturated, wire_broken"),
+        "kind": _str("fault kind, e.g. odometry_lost, wrench_unreachable, anchor_lost"),
         "source": _str("component that raised it, e.g. executor, controller, drone/d1"),
         "severity": _str("severity", _SEVERITY),
         "message": _str("human-readable description"),
