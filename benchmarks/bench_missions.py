@@ -70,6 +70,7 @@ def run(quick: bool = False) -> list[dict]:
             {
                 "name": f"mission_{path.stem}_realtime_factor_per_cpu",
                 "value": sim_logged / cpu_logged,
+                "without_log": sim_bare / cpu_bare,
                 "unit": "simulated s per CPU s",
                 "goal": goals.get(path.stem, ""),
                 "note": f"{sim_logged:.1f} s simulated in {cpu_logged:.2f} CPU s (process time: "
