@@ -20,7 +20,8 @@ from cubix_mission.sweep.table import read_table
 
 MISSION = Path(__file__).resolve().parents[1] / "missions" / "outdoor_trees.yaml"
 #: the issue's case: the nominal plant with randomized anchors (and the drum-radius law
-#: off, without which every nominal run fails at lift_off: docs/simulator.md)
+#: off, as in docs/campaigns.md's figures: before the controller modelled the drum, every
+#: nominal run failed at lift_off with it on)
 VARY = (("reality.winch_drum_growth", "0"), ("reality.anchor_offset_tree", "uniform(0,0.12)"))
 
 
