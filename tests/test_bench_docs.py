@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tools.bench_docs import FIELDS, doc_files, marks, render
+from benchmarks.render_docs import FIELDS, doc_files, marks, render
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results.json"

@@ -15,7 +15,7 @@ import shlex
 import pytest
 
 from tests.integration.conftest import MISSIONS, ROOT
-from tools.doc_samples import differences, find_samples, generate, replay_run
+from tests.doc_samples import differences, find_samples, generate, replay_run
 
 SAMPLES = find_samples()
 

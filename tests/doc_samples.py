@@ -12,7 +12,7 @@ or, with commands that set it up first (their output is not shown; a
     $ cubix-mission review runs/f.mcap
     -->
 
-``python -m tools.doc_samples`` runs every such command in a scratch directory
+``python -m tests.doc_samples`` runs every such command in a scratch directory
 holding a copy of ``missions/`` and writes ``$ COMMAND`` and what it printed
 (standard output and error) into the block; ``--check`` writes nothing and says
 which blocks no longer match. Samples are compared through :func:`mask`, which

@@ -5,7 +5,7 @@ A figure the benchmarks measure is marked where the docs give it::
     controller step for 8 wires <!-- bench controller_step_m8 median_us -->6.7<!-- /bench --> us
 
 (the benchmark row's ``name`` and the field: ``median_us``, ``p99_us``, ``value``,
-or ``without_log`` of the mission rows). ``python -m tools.bench_docs RESULTS.json``
+or ``without_log`` of the mission rows). ``python -m benchmarks.render_docs RESULTS.json``
 writes each marked figure of README.md and docs/*.md from that file, with as many
 decimals as the figure had; ``--check`` writes nothing and lists the figures that
 differ. A benchmark run on a loaded machine gives other figures: render from a run
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     check = "--check" in args
     files = [a for a in args if a != "--check"]
     if len(files) != 1:
-        print("usage: python -m tools.bench_docs RESULTS.json [--check]", file=sys.stderr)
+        print("usage: python -m benchmarks.render_docs RESULTS.json [--check]", file=sys.stderr)
         return 2
     results = json.loads(Path(files[0]).read_text())["results"]
     changed = 0
