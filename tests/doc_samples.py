@@ -218,19 +218,19 @@ def main(argv: list[str] | None = None) -> int:
     check = "--check" in args
     only = [a for a in args if a != "--check"]
     samples = [s for s in find_samples() if not only or any(s.file.endswith(o) for o in only)]
-    texts, failed = [], 0
+    changed: list[tuple[Sample, str]] = []
     for sample in samples:
         print(f"{sample.where}: {sample.command}", file=sys.stderr, flush=True)
         text = generate(sample)
         diff = differences(sample, text)
         if diff:
-            failed += 1
+            changed.append((sample, text))
             print(diff, file=sys.stderr)
-        texts.append(text)
     if check:
-        return 1 if failed else 0
-    write(samples, texts)
-    print(f"{len(samples)} samples written, {failed} had changed", file=sys.stderr)
+        return 1 if changed else 0
+    # only the samples whose unmasked text changed: the others keep their wall times
+    write([s for s, _ in changed], [t for _, t in changed])
+    print(f"{len(samples)} samples checked, {len(changed)} changed and rewritten", file=sys.stderr)
     return 0
 
 

@@ -14,8 +14,8 @@ import shlex
 
 import pytest
 
-from tests.integration.conftest import MISSIONS, ROOT
 from tests.doc_samples import differences, find_samples, generate, replay_run
+from tests.integration.conftest import MISSIONS, ROOT
 
 SAMPLES = find_samples()
 
