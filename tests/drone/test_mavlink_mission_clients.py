@@ -80,10 +80,15 @@ def test_mavsdk_mission_raw_and_return_to_launch(vehicle):
         assert mission.mission_progress().current == 1
         action.return_to_launch()
         assert vehicle.snapshot()["sub_mode"] == 5  # AUTO.RTL
-        assert _wait(lambda: not vehicle.snapshot()["armed"], 10.0)
+        # disarmed on touchdown, then back to AUTO.LOITER on the vehicle's next loop
+        assert _wait(lambda: _landed_in_loiter(vehicle.snapshot()), 10.0)
         s = vehicle.snapshot()
-        assert not s["flying"] and s["sub_mode"] == 3
+        assert not s["flying"] and not s["armed"] and s["sub_mode"] == 3
         np.testing.assert_allclose(s["position_in_world"][:2], 0.0, atol=0.25)
+
+
+def _landed_in_loiter(snapshot: dict) -> bool:
+    return not snapshot["armed"] and snapshot["sub_mode"] == 3
 
 
 class _MavProxy:
