@@ -97,6 +97,11 @@ class RunContext:
         #: the hooked payload's identified ``(mass [kg], com_in_body [m])`` (identify_payload),
         #: which the pose controller uses instead of the environment's numbers
         self.payload_identified: tuple[float, np.ndarray] | None = None
+        #: the body's weight [N] as the winches hold it (eq. 3's tensions at the measured
+        #: pose, less the hooked payload's weight), weighed by a ``tension`` step that
+        #: lifted the body on rising targets; direct tension steps use it (their ``to:``
+        #: targets, their response check) instead of the description's ``mass g``
+        self.body_weight_hanging: float | None = None
         self.faults: list[Fault] = []
         self.pending_faults: list[Fault] = []
         #: ``(topic, t, message)`` a step logs; the telemetry writes and clears them

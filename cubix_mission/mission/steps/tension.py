@@ -110,6 +110,13 @@ def _equilibrium(params, robot, attached, payload, f_min, f_max):
     return targets_for_position(robot, attached.values(), payload, params.to, f_min, f_max)
 
 
+def _weighed(ctx: RunContext):
+    """The robot description with the body's mass as weighed hanging (if it was)."""
+    if ctx.body_weight_hanging is None:
+        return ctx.robot
+    return ctx.robot.with_overrides(mass=ctx.body_weight_hanging / GRAVITY)
+
+
 def _hanging_problems(robot, environment, eq):
     from cubix_mission.planning.equilibrium import hanging_problems
 
@@ -132,6 +139,23 @@ class TensionStep(Step):
       ``LIFT_OFF_RISE`` (``false``: unless it stayed within it);
     - with ``expect: {position: [x, y, z], tolerance: m}`` unless the body is within
       ``tolerance`` of ``position``.
+
+    **Weighing.** A step that lifts the body (it rose at least ``LIFT_OFF_RISE``) on
+    targets that all rose weighs it over the second half of its hold: the upward pull
+    of the tensions the winches hold (target plus the damping term, at the measured
+    pose) averaged over that window, less the body's mean vertical acceleration times
+    its mass and the hooked payload's weight, is the body's weight as the winches
+    hold it (``RunContext.body_weight_hanging``); the average takes out the swing of
+    the hanging body (wind, the lift's overshoot), which one sample does not. It is
+    not weighed when the body moved faster than ``REST_SPEED`` on average. Later
+    tension steps use it instead of the description's ``mass g``: ``to:`` targets for
+    the weighed body, and the response check against it. Why: direct tension is open
+    loop, and a body a few % heavier than described, or winches a few % off eq. 3,
+    hang the body lower by centimetres to decimetres where the wires are shallow
+    (measured on the ``nominal`` plant, docs/simulator.md). Every wire has wound in,
+    so each holds at its driving pull, the gain eq. 3 states (a held back-drivable
+    gear would hold anywhere up to ``1/(mu mu_b)`` times it); the weighing takes up
+    the body's mass error and the winches' mean efficiency error.
     """
 
     kind = "tension"
@@ -144,6 +168,9 @@ class TensionStep(Step):
     #: fraction of the weight the targets' upward pull must exceed before a body
     #: that does not rise is called unresponsive (the margin covers equilibria)
     RESPONSE_MARGIN = 0.05
+    #: mean speed [m/s] (odometry) over the weighing window under which the body counts
+    #: as hanging (quasi-static)
+    REST_SPEED = 0.1
 
     @classmethod
     def timeout_for(cls, params: TensionParams) -> float:
@@ -179,7 +206,7 @@ class TensionStep(Step):
         if self.params.to is not None:
             payload = ctx.mission.environment.payload(ctx.payload) if ctx.payload else None
             self._targets, eq = _equilibrium(
-                self.params, ctx.robot, ctx.attached, payload, ctx.f_min, ctx.f_max
+                self.params, _weighed(ctx), ctx.attached, payload, ctx.f_min, ctx.f_max
             )
             problems = [eq.message] if not eq.ok else []
             problems += _hanging_problems(ctx.robot, ctx.mission.environment, eq) if eq.ok else []
@@ -196,6 +223,11 @@ class TensionStep(Step):
         ctx.set_tension_targets({})
         p = self.params
         start = dict(ctx.tension_targets)
+        self._rising = bool(self._targets) and all(
+            w in start and f > start[w] for w, f in self._targets.items()
+        )
+        self._window: list[tuple[float, float, float]] = []  # (t, pull [N], v_z [m/s])
+        self._window_speed = 0.0
         ctx.set_tension_ramps(
             {
                 w: TensionRamp(self.t_start, p.ramp, start.get(w, f), f)
@@ -207,9 +239,14 @@ class TensionStep(Step):
 
     def update(self, ctx: RunContext) -> StepStatus:
         p = self.params
-        self._z_max = max(self._z_max, float(ctx.state.position_in_world[2]))
+        s = ctx.state
+        self._z_max = max(self._z_max, float(s.position_in_world[2]))
         if self.elapsed(ctx) >= p.ramp + p.hold:
             return self._outcome(ctx)
+        if self._rising and self.elapsed(ctx) >= p.ramp + 0.5 * p.hold:
+            pull = self._upward_pull(ctx, self._held(ctx))
+            self._window.append((s.t, pull, float(s.linear_velocity_in_world[2])))
+            self._window_speed += float(np.linalg.norm(s.linear_velocity_in_world))
         return StepStatus.RUNNING
 
     def _outcome(self, ctx: RunContext) -> StepStatus:
@@ -244,14 +281,44 @@ class TensionStep(Step):
                 f"weight of {weight:.1f} N (model), but {rose}: heavier than modelled, "
                 f"caught, or slipping drums"
             )
-        return self.succeed(f"{rose}" if rise >= self.LIFT_OFF_RISE else "")
+        note = f"{rose}" if rise >= self.LIFT_OFF_RISE else ""
+        if rise >= self.LIFT_OFF_RISE:
+            body = self._weigh(ctx, weight)
+            if body is not None:
+                ctx.body_weight_hanging = body
+                described = ctx.robot.mass * GRAVITY
+                note += f"; weighed the body hanging: {body:.1f} N (described {described:.1f} N)"
+        return self.succeed(note)
 
-    def _upward_pull(self, ctx: RunContext) -> float:
-        """Vertical component of the tension targets along the wires at the measured
-        pose [N]."""
+    def _held(self, ctx: RunContext) -> dict:
+        """The tensions the winches hold [N] by the controller's model: the target plus
+        the direct-tension damping times the wire speed (the friction terms are
+        compensated)."""
+        s, damping = ctx.state, ctx.tension_damping
+        return {
+            name: f + damping * float(s.wire_speeds[ctx.attached[name].winch])
+            for name, f in ctx.tension_targets.items()
+            if name in ctx.attached
+        }
+
+    def _weigh(self, ctx: RunContext, weight: float) -> float | None:
+        """The body's weight [N] from the weighing window, or None (see the class)."""
+        w = self._window
+        if len(w) < 2 or self._window_speed / len(w) >= self.REST_SPEED:
+            return None
+        duration = w[-1][0] - w[0][0]
+        if duration <= 0.0:
+            return None
+        pull = float(np.mean([x[1] for x in w]))
+        lift = self._body_weight(ctx) / GRAVITY * (w[-1][2] - w[0][2]) / duration
+        return pull - lift - (weight - self._body_weight(ctx))
+
+    def _upward_pull(self, ctx: RunContext, tensions: dict | None = None) -> float:
+        """Vertical component of the tension targets (or ``tensions``, wire -> N) along
+        the wires at the measured pose [N]."""
         s = ctx.state
         up = 0.0
-        for name, f in ctx.tension_targets.items():
+        for name, f in (ctx.tension_targets if tensions is None else tensions).items():
             wire = ctx.attached.get(name)
             if wire is None:
                 continue
@@ -262,8 +329,15 @@ class TensionStep(Step):
                 up += f * d[2] / n
         return up
 
+    def _body_weight(self, ctx: RunContext) -> float:
+        """The body's weight [N]: as weighed hanging, else the description's."""
+        if ctx.body_weight_hanging is not None:
+            return ctx.body_weight_hanging
+        return ctx.robot.mass * GRAVITY
+
     def _weight(self, ctx: RunContext) -> float:
-        mass = ctx.robot.mass
+        """Body (as weighed) and hooked payload [N]."""
+        payload = 0.0
         if ctx.payload is not None:
-            mass += ctx.mission.environment.payload(ctx.payload).mass
-        return mass * GRAVITY
+            payload = ctx.mission.environment.payload(ctx.payload).mass * GRAVITY
+        return self._body_weight(ctx) + payload
