@@ -108,7 +108,9 @@ def short_mission_file(directory) -> Path:
 
 
 def run_short_mission(log) -> int:
-    """Run :func:`short_mission_file` through the CLI, logging to ``log``."""
+    """Run :func:`short_mission_file` through the CLI on the ``ideal`` plant, logging to
+    ``log``."""
     from cubix_mission.cli import main
 
-    return main(["run", str(short_mission_file(log.parent)), "--log", str(log), "--quiet"])
+    args = ["run", str(short_mission_file(log.parent)), "--log", str(log), "--quiet"]
+    return main([*args, "--reality", "ideal"])

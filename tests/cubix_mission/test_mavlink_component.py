@@ -281,7 +281,8 @@ def test_run_mavlink_end_to_end_a_ground_station_pauses_and_resumes_the_cli_run(
     log = tmp_path / "lift.mcap"
     mission = short_mission_file(tmp_path)
     code = main(["run", str(mission), "--log", str(log), "--json", "--realtime", "--mavlink",
-                 f"udpin:127.0.0.1:{port}", "--mavlink-sysid", "1"])  # fmt: skip
+                 f"udpin:127.0.0.1:{port}", "--mavlink-sysid", "1",
+                 "--reality", "ideal"])  # fmt: skip
     thread.join(10.0)
     assert code == 0
     events = [json.loads(line) for line in capsys.readouterr().out.splitlines()]

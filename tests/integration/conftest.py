@@ -22,7 +22,11 @@ MISSIONS = ROOT / "missions"
 
 
 def run_mission(path: Path, log: Path, *extra: str, events: Path | None = None) -> int:
-    """Run a mission; with ``events``, its ``run --json`` NDJSON events go to that file."""
+    """Run a mission; with ``events``, its ``run --json`` NDJSON events go to that file.
+    On the ``ideal`` plant unless ``extra`` names one: these tests' figures are exact
+    (``run``'s default is ``nominal``; tests/integration/test_nominal_plant.py)."""
+    if "--reality" not in extra:
+        extra = ("--reality", "ideal", *extra)
     if events is None:
         return main(["run", str(path), "--log", str(log), "--quiet", *extra])
     with open(events, "w") as out, contextlib.redirect_stdout(out):

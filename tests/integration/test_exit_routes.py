@@ -44,7 +44,7 @@ def test_a_gust_that_breaks_the_state_inside_the_safe_stop_still_ends_braked(tmp
     log = tmp_path / "gust.mcap"
     code = main(
         ["run", str(hover_mission(tmp_path)), "--log", str(log), "--quiet"]
-        + ["--inject", "gust@1.5:force=1e308/0/0"]
+        + ["--inject", "gust@1.5:force=1e308/0/0", "--reality", "ideal"]
     )
     assert code == 1
     reader = LogReader(log)
@@ -100,7 +100,8 @@ def test_a_log_that_cannot_be_closed_is_reported_without_a_traceback(tmp_path, m
 
     monkeypatch.setattr(RunLogger, "close", close_full)
     log = tmp_path / "full.mcap"
-    code = main(["run", str(hover_mission(tmp_path, hold=0.5)), "--log", str(log), "--quiet"])
+    args = ["run", str(hover_mission(tmp_path, hold=0.5)), "--log", str(log), "--quiet"]
+    code = main([*args, "--reality", "ideal"])
     err = capsys.readouterr().err
     assert code == 0  # the run itself succeeded and the robot is braked
     assert "could not be closed" in err and "No space left" in err
@@ -123,7 +124,7 @@ def test_safe_stop_brakes_the_winches_of_carried_wires_too():
 def _spawn(log: Path) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "cubix_mission.launcher", "run"]
-        + [str(MISSIONS / "outdoor_trees.yaml"), "--log", str(log)],
+        + [str(MISSIONS / "outdoor_trees.yaml"), "--log", str(log), "--reality", "ideal"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

@@ -43,7 +43,8 @@ def hover_mission(tmp_path_factory):
 @pytest.mark.parametrize("kind,inject,expected,bound", CASES, ids=[c[0] for c in CASES])
 def test_fault_is_survived_safely(hover_mission, tmp_path, kind, inject, expected, bound):
     log = tmp_path / f"{kind}.mcap"
-    code = main(["run", str(hover_mission), "--log", str(log), "--inject", inject, "--quiet"])
+    args = ["run", str(hover_mission), "--log", str(log), "--inject", inject, "--quiet"]
+    code = main([*args, "--reality", "ideal"])
     assert code == 1
     reader = LogReader(log)
     assert not reader.truncated
@@ -85,7 +86,7 @@ def test_current_held_at_the_driver_limit_stops_the_run(hover_mission, tmp_path)
     mission = tmp_path / "weak_lift.yaml"
     mission.write_text(hover_mission.read_text().replace("robot: cubix", "robot: weak.yaml"))
     log = tmp_path / "weak.mcap"
-    assert main(["run", str(mission), "--log", str(log), "--quiet"]) == 1
+    assert main(["run", str(mission), "--log", str(log), "--quiet", "--reality", "ideal"]) == 1
     reader = LogReader(log)
     faults = [m for _, m in reader.read_topic("/mission/fault")]
     assert faults[0]["kind"] == "current_clamped"

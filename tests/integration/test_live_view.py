@@ -118,7 +118,7 @@ class LiveRun:
         self.log = tmp_path / "live.mcap"
         self.stderr = tmp_path / "stderr.txt"
         command = [sys.executable, "-m", "cubix_mission.cli", "run", str(live_mission(tmp_path))]
-        command += ["--log", str(self.log), "--live", "0", "--json", *extra]
+        command += ["--log", str(self.log), "--live", "0", "--json", "--reality", "ideal", *extra]
         with open(self.stderr, "w") as err:
             self.proc = subprocess.Popen(
                 command,
@@ -248,7 +248,7 @@ def test_ctrl_c_stops_a_live_run_and_its_server(tmp_path, monkeypatch, capsys):
     client.start()
     log = tmp_path / "interrupted.mcap"
     args = ["run", str(live_mission(tmp_path)), "--log", str(log), "--live", "0", "--realtime"]
-    assert main(args) == 130
+    assert main([*args, "--reality", "ideal"]) == 130
     client.join(30)
     assert "stopped" in capsys.readouterr().out
     assert seen["closed"] and seen["got"][topics.STATE]  # it watched, then the server went
@@ -260,7 +260,7 @@ def test_the_server_stops_when_a_run_fails(tmp_path, monkeypatch):
     ports = _started_ports(monkeypatch)
     log = tmp_path / "run.mcap"
     args = ["run", str(live_mission(tmp_path)), "--log", str(log), "--live", "0", "--quiet"]
-    assert main([*args, "--inject", "wire_break@2.0:wire=left_w"]) == 1
+    assert main([*args, "--inject", "wire_break@2.0:wire=left_w", "--reality", "ideal"]) == 1
     assert _refused(ports[0])  # in this process, which goes on: the server is gone
 
 

@@ -47,7 +47,7 @@ def run_cli(*args: str) -> subprocess.Popen:
     # stdout is a pipe, block-buffered: lines arrive early only if the run flushes them
     env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
     return subprocess.Popen(
-        [sys.executable, "-m", "cubix_mission.cli", "run", *args],
+        [sys.executable, "-m", "cubix_mission.cli", "run", "--reality", "ideal", *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -154,7 +154,8 @@ def test_json_events_are_ndjson_and_match_the_log(tmp_path):
 
 def test_quiet_prints_only_the_summary(tmp_path, capsys):
     mission = write_mission(tmp_path, settle=0.5)
-    assert main(["run", str(mission), "--log", str(tmp_path / "q.mcap"), "--force", "--quiet"]) == 0
+    args = ["run", str(mission), "--log", str(tmp_path / "q.mcap"), "--force", "--quiet"]
+    assert main([*args, "--reality", "ideal"]) == 0
     out = capsys.readouterr().out.splitlines()
     assert not [line for line in out if STEP_LINE.match(line)]
     assert out[-3].startswith("succeeded: ") and out[-1].startswith("log: ")

@@ -180,6 +180,7 @@ def test_review_reads_a_run_killed_with_sigkill(capsys, tmp_path):
     side.write_bytes(b"\0" * 8)
     mission = MISSIONS / "outdoor_trees.yaml"
     args = [sys.executable, "-c", _CHILD, str(side), "run", str(mission), "--log", str(log)]
+    args += ["--reality", "ideal"]
     child = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
     try:
         deadline = time.monotonic() + 60.0

@@ -77,6 +77,8 @@ def test_sigint_stops_safely_and_leaves_a_complete_log(tmp_path):
             str(ROOT / "missions" / "outdoor_trees.yaml"),
             "--log",
             str(log),
+            "--reality",
+            "ideal",
         ],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -118,7 +120,8 @@ def test_an_internal_error_still_ends_in_the_safe_state(tmp_path, monkeypatch, c
 
     monkeypatch.setattr(TensionStep, "update", broken_update)
     log = tmp_path / "bug.mcap"
-    assert main(["run", str(short_mission(tmp_path)), "--log", str(log), "--quiet"]) == 1
+    args = ["run", str(short_mission(tmp_path)), "--log", str(log), "--quiet"]
+    assert main([*args, "--reality", "ideal"]) == 1
     reader = LogReader(log)
     assert not reader.truncated
     faults = [m for _, m in reader.read_topic("/mission/fault")]

@@ -103,7 +103,8 @@ def test_tension_step_by_pose_is_checked_and_reached(tmp_path):
     assert report.flyable, report.format()
     (note,) = [n for s in report.steps for n in s.notes if n.startswith("to [0.0, -0.6, 0.45]")]
     assert "right_e 14.52 N" in note and "left_w 20.16 N" in note and "[-12.2, " in note
-    assert main(["run", str(path), "--log", str(tmp_path / "run.mcap"), "--quiet"]) == 0
+    log = tmp_path / "run.mcap"
+    assert main(["run", str(path), "--log", str(log), "--quiet", "--reality", "ideal"]) == 0
 
 
 @pytest.mark.parametrize(

@@ -29,7 +29,8 @@ def test_planned_missions_pass_the_check(name):
 def test_three_trees_runs_to_its_targets(tmp_path):
     """8 wires to three trees and a branch (heights chosen on the trunks' ranges)."""
     log = tmp_path / "three_trees.mcap"
-    assert main(["run", str(MISSIONS / "three_trees.yaml"), "--log", str(log), "--quiet"]) == 0
+    args = ["run", str(MISSIONS / "three_trees.yaml"), "--log", str(log), "--quiet"]
+    assert main([*args, "--reality", "ideal"]) == 0
     reader = LogReader(log)
     steps = {m["name"]: m["status"] for _, m in reader.read_topic("/mission/step")}
     assert set(steps.values()) == {"succeeded"}

@@ -248,7 +248,7 @@ def test_a_crash_in_a_mission_is_a_drone_crash_fault_and_the_robot_brakes(tmp_pa
     doc["steps"] = [{"takeoff": {"name": "up", "drone": "d_a", "timeout": 10}}, deploy]
     path, log = tmp_path / "crash.yaml", tmp_path / "crash.mcap"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    assert main(["run", str(path), "--log", str(log), "--quiet"]) == 1
+    assert main(["run", str(path), "--log", str(log), "--quiet", "--reality", "ideal"]) == 1
     reader = LogReader(log)
     faults = [m for _, m in reader.read_topic("/mission/fault")]
     assert [f["kind"] for f in faults] == ["drone_crash", "safe_stop"]
