@@ -61,8 +61,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--reality",
         metavar="ideal|nominal|harsh|FILE",
-        help="the simulated plant (default: the mission's reality:, else ideal); "
-        "see docs/simulator.md",
+        help="the simulated plant (default: the mission's reality:, else nominal, a "
+        "realistic plant the controller does not know exactly; ideal: the plant the "
+        "robot description states); see docs/simulator.md",
     )
     run.add_argument("--quiet", action="store_true", help="print only the summary")
     add_live_arguments(run)  # --live [PORT], --realtime
@@ -270,13 +271,22 @@ def _run(args, argv) -> int:
             signal.signal(s, handler)
 
 
-def _reality(args, mission):
+#: the plant of a simulated ``run`` when neither ``--reality`` nor the mission's
+#: ``reality:`` names one
+DEFAULT_REALITY = "nominal"
+
+
+def _reality(args, mission, backend_name: str = "sim"):
     """The plant of a simulated run: ``--reality``, else the mission's ``reality:``, else
-    None (the backend's default, ``ideal``)."""
-    if args.reality is None:
-        return mission.reality
+    :data:`DEFAULT_REALITY` on the simulator (issue 16: a run tests the controller
+    against a CubiX it does not know exactly; ``--reality ideal`` for exact answers).
+    Another backend gets no default (it is the plant)."""
     from cubix_mission.mission.reality_schema import reality_from_argument
 
+    if args.reality is None:
+        if mission.reality is not None or backend_name != "sim":
+            return mission.reality
+        return reality_from_argument(DEFAULT_REALITY)
     try:
         return reality_from_argument(args.reality)
     except MissionError as e:  # the flag is bad, not the mission file
@@ -329,7 +339,7 @@ def _run_mission(args, argv) -> int:
     faults = [*mission.faults, *injected]
     backend_name = args.backend or mission.backend
     backend, world = backend_for_mission(
-        mission, name=backend_name, faults=faults, reality=_reality(args, mission)
+        mission, name=backend_name, faults=faults, reality=_reality(args, mission, backend_name)
     )
     path = args.log or default_log_path(mission.name, args.log_dir)
     if path.exists():

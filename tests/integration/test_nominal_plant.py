@@ -1,56 +1,80 @@
-"""Shipped missions on the ``nominal`` plant (issue 16), three seeds each.
+"""Shipped missions on the ``nominal`` plant (issue 16), ``run``'s default plant.
 
-Excerpts, to stay inside the suite's CPU budget: ``frame_8wire`` up to and over
-the box (tie, tension-up, lift-off, a traverse; about 7 s simulated) and
-``outdoor_trees`` up to the end of its traverse (about 27 s simulated), ~1.5 and
-~2.5 CPU-s a seed. They guard the controller's winch model: without the
-description's drum law eq. 3 pulls up to 1.32x too little and the encoders read
-up to 14 % short (``frame_8wire``'s ``lift_off`` fails on the wire-length
-monitor); without its back-drive model the wires ``outdoor_trees`` lets out for
-the traverse hold twice their targets and the body rises instead of crossing.
-Full runs of all five shipped missions, measured by hand: docs/simulator.md.
+What runs, to stay inside the suite's CPU budget (about 15 CPU-s in all):
+
+- ``outdoor_trees`` whole, seeds 0, 1, 2 (~3 CPU-s a seed): the direct-tension
+  mission, the most sensitive to a plant the controller does not know (open-loop
+  tensions hang the body decimetres lower where the wires are shallow);
+- ``frame_8wire`` up to and over the box, seeds 0, 1, 2 (tie, tension-up, lift-off,
+  a traverse; ~1.5 CPU-s a seed): pose control with the controller's winch model;
+- ``outdoor_trees`` up to its traverse on the ``ideal`` plant with a body 5 % heavier
+  than described: the lift-off weighs it and the traverse reaches its target.
+
+They guard the controller's model of the plant: without the description's drum law
+eq. 3 pulls up to 1.32x too little and the encoders read up to 14 % short
+(``frame_8wire``'s ``lift_off`` fails on the wire-length monitor); without its
+back-drive model the wires ``outdoor_trees`` lets out for the traverse hold twice
+their targets and the body rises instead of crossing; without the weighing the
+traverse of the heavier body ends 154 mm from its target (tolerance 0.1 m) and on
+``nominal`` seed 2 (a body 3.8 % heavier than described) 108 mm.
+``flying_anchors`` (~70 CPU-s a run), ``pillar_hall``, ``gantry_2m`` and
+``three_trees`` on seeds 0-2 are measured by hand: docs/simulator.md.
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
 
 from cubix_mission.cli import main
+from cubix_mission.dynamics import GRAVITY
 from cubix_mission.log_reader import LogReader
+from cubix_mission.robot import load_robot
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-#: mission -> (where its excerpt ends, the last step it keeps)
+#: mission -> (where its excerpt ends, the last step it keeps); None: the whole mission
 EXCERPTS = {
     "frame_8wire": ("  - move:\n      name: down_to_hook", "over_the_box"),
-    "outdoor_trees": ("  - tension:\n      name: set_down", "traverse_to_right_tree"),
+    "outdoor_trees": None,
 }
+CASES = [(name, seed) for name in EXCERPTS for seed in (0, 1, 2)]
 
 
-#: measured: this plant's traverse ends 108 mm from the expected position (0.1 m
-#: tolerance), 10 cm low: the open-loop tensions against its drawn winch and wind
-KNOWN_SHORT = pytest.mark.xfail(
-    strict=True, reason="outdoor_trees on nominal seed 2 ends the traverse 108 mm off"
-)
-CASES = [
-    pytest.param(name, seed, marks=KNOWN_SHORT if (name, seed) == ("outdoor_trees", 2) else ())
-    for name in EXCERPTS
-    for seed in (0, 1, 2)
-]
+def _run(tmp_path, text, *args):
+    mission = tmp_path / "mission.yaml"
+    mission.write_text(text)
+    log = tmp_path / "run.mcap"
+    code = main(["run", str(mission), "--log", str(log), "--quiet", *args])
+    return code, {m["name"]: m for _, m in LogReader(log).read_topic("/mission/step")}
 
 
 @pytest.mark.parametrize(("name", "seed"), CASES)
-def test_shipped_mission_excerpt_succeeds_on_the_nominal_plant(tmp_path, name, seed):
-    cut, last = EXCERPTS[name]
+def test_shipped_mission_succeeds_on_the_nominal_plant(tmp_path, name, seed):
     text = (ROOT / "missions" / f"{name}.yaml").read_text()
-    assert cut in text
-    mission = tmp_path / f"{name}_excerpt.yaml"
-    mission.write_text(text.split(cut)[0])
-    log = tmp_path / "run.mcap"
-    args = ["run", str(mission), "--reality", "nominal", "--seed", str(seed)]
-    assert main([*args, "--log", str(log), "--quiet"]) == 0
-    ends = {m["name"]: m for _, m in LogReader(log).read_topic("/mission/step")}
-    assert ends[last]["status"] == "succeeded", ends[last]
+    assert "reality:" not in text  # so the run takes run's default plant
+    if EXCERPTS[name] is not None:
+        cut, last = EXCERPTS[name]
+        assert cut in text
+        text = text.split(cut)[0]
+    code, ends = _run(tmp_path, text, "--seed", str(seed))  # the default: nominal
+    assert code == 0, [m["message"] for m in ends.values() if m["status"] == "failed"]
+    assert {m["status"] for m in ends.values()} == {"succeeded"}
+
+
+def test_a_heavier_body_is_weighed_at_lift_off_and_traverses_to_its_target(tmp_path):
+    """The ideal plant but a body 5 % heavier than described: ``lift_off`` (every target
+    rising) weighs it to within 1.5 % and ``traverse_to_right_tree``'s ``to:`` targets
+    hold the weighed body, so it ends within its 0.1 m (measured 50 mm; 154 mm with the
+    described mass)."""
+    text = (ROOT / "missions" / "outdoor_trees.yaml").read_text()
+    text = text.split("  - tension:\n      name: set_down")[0]
+    text = text.replace("seed: 0\n", "seed: 0\nreality: {preset: ideal, mass_scale: 1.05}\n")
+    code, ends = _run(tmp_path, text)
+    weighed = re.search(r"weighed the body hanging: ([0-9.]+) N", ends["lift_off"]["message"])
+    assert weighed, ends["lift_off"]["message"]
+    true_weight = 1.05 * load_robot("cubix").mass * GRAVITY
+    assert float(weighed.group(1)) == pytest.approx(true_weight, rel=0.015)
+    assert code == 0, ends["traverse_to_right_tree"]["message"]
