@@ -293,6 +293,17 @@ def _reality(args, mission, backend_name: str = "sim"):
         raise CubixError(f"--reality {args.reality}: {e}") from e
 
 
+def _reality_record(spec) -> dict | None:
+    """The plant for the log's metadata (None: the backend's own): the same command line
+    runs another plant when ``run``'s default changes, so the log says which."""
+    if spec is None:
+        return None
+    overrides = {name: vars(draw) for name, draw in spec.overrides}
+    return {"preset": spec.preset, "source": spec.source, "seed": spec.seed} | {
+        "overrides": overrides
+    }
+
+
 def _run_mission(args, argv) -> int:
     from dataclasses import replace
 
@@ -338,9 +349,8 @@ def _run_mission(args, argv) -> int:
     injected = [parse_inject(text, wire_names, _drone_names(mission)) for text in args.inject]
     faults = [*mission.faults, *injected]
     backend_name = args.backend or mission.backend
-    backend, world = backend_for_mission(
-        mission, name=backend_name, faults=faults, reality=_reality(args, mission, backend_name)
-    )
+    reality = _reality(args, mission, backend_name)
+    backend, world = backend_for_mission(mission, name=backend_name, faults=faults, reality=reality)
     path = args.log or default_log_path(mission.name, args.log_dir)
     if path.exists():
         raise LogError(f"log file {path} exists; logs are never overwritten (choose another --log)")
@@ -353,6 +363,7 @@ def _run_mission(args, argv) -> int:
         command_line=["cubix-mission", *(argv if argv is not None else sys.argv[1:])],
         backend=backend_name,
         mission_name=mission.name,
+        reality=_reality_record(reality),
     )
     inputs = OperatorInputs(args, human)  # --mavlink: a port that cannot be served is exit 2
     logger = with_live_view(RunLogger(path, metadata=metadata), args.live, human, mission)

@@ -62,6 +62,8 @@ def test_shipped_mission_succeeds_on_the_nominal_plant(tmp_path, name, seed):
     code, ends = _run(tmp_path, text, "--seed", str(seed))  # the default: nominal
     assert code == 0, [m["message"] for m in ends.values() if m["status"] == "failed"]
     assert {m["status"] for m in ends.values()} == {"succeeded"}
+    reality = LogReader(tmp_path / "run.mcap").metadata()["reality"]  # the log says so
+    assert reality == {"preset": "nominal", "source": "preset", "seed": None, "overrides": {}}
 
 
 def test_a_heavier_body_is_weighed_at_lift_off_and_traverses_to_its_target(tmp_path):
