@@ -196,7 +196,8 @@ def format_text(doc: dict[str, Any]) -> str:
         return "\n".join(out)
     out.append(
         f"mission file {mission['file']}, backend {mission['backend']}, seed {mission['seed']}, "
-        f"cubix-mission {mission['software_version']}, started {mission['start_wall_time']}"
+        + (f"plant {mission['reality']}, " if mission.get("reality") else "")
+        + f"cubix-mission {mission['software_version']}, started {mission['start_wall_time']}"
     )
     _steps(doc, out)
     if doc["faults"]:

@@ -302,11 +302,23 @@ def _header(run: RunData) -> dict[str, Any]:
             "file": meta.get("mission_file"),
             "backend": meta.get("backend"),
             "seed": meta.get("seed"),
+            "reality": _plant(meta.get("reality")),
             "software_version": meta.get("software_version"),
             "start_wall_time": meta.get("start_wall_time"),
         },
         "validation": run.validation.to_dict(),
     }
+
+
+def _plant(record) -> str | None:
+    """The simulated plant the metadata names (``nominal``, ``ideal (+2 fields)``, or
+    None: not recorded, a log from before ``run`` wrote it, or a backend that is its
+    own plant)."""
+    if not isinstance(record, dict) or not isinstance(record.get("preset"), str):
+        return None
+    overrides = record.get("overrides")
+    n = len(overrides) if isinstance(overrides, dict) else 0
+    return record["preset"] + (f" (+{n} field{'s' if n != 1 else ''})" if n else "")
 
 
 def invalid_document(run: RunData) -> dict[str, Any]:

@@ -66,7 +66,7 @@ def test_shipped_mission_succeeds_on_the_nominal_plant(tmp_path, name, seed):
     assert reality == {"preset": "nominal", "source": "preset", "seed": None, "overrides": {}}
 
 
-def test_a_heavier_body_is_weighed_at_lift_off_and_traverses_to_its_target(tmp_path):
+def test_a_heavier_body_is_weighed_at_lift_off_and_traverses_to_its_target(tmp_path, capsys):
     """The ideal plant but a body 5 % heavier than described: ``lift_off`` (every target
     rising) weighs it to within 1.5 % and ``traverse_to_right_tree``'s ``to:`` targets
     hold the weighed body, so it ends within its 0.1 m (measured 50 mm; 154 mm with the
@@ -80,3 +80,6 @@ def test_a_heavier_body_is_weighed_at_lift_off_and_traverses_to_its_target(tmp_p
     true_weight = 1.05 * load_robot("cubix").mass * GRAVITY
     assert float(weighed.group(1)) == pytest.approx(true_weight, rel=0.015)
     assert code == 0, ends["traverse_to_right_tree"]["message"]
+    capsys.readouterr()
+    assert main(["review", str(tmp_path / "run.mcap")]) == 0  # review names the plant
+    assert ", seed 0, plant ideal (+1 field), " in capsys.readouterr().out
