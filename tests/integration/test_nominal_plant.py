@@ -1,6 +1,7 @@
 """Shipped missions on the ``nominal`` plant (issue 16), ``run``'s default plant.
 
-What runs, to stay inside the suite's CPU budget (about 15 CPU-s in all):
+What runs, to stay inside the suite's CPU budget (9.3 CPU-s in all, measured with
+``time python -m pytest -n 0 -q`` on this file; the xfail version ran 6 excerpts, ~12):
 
 - ``outdoor_trees`` whole, seeds 0, 1, 2 (~3 CPU-s a seed): the direct-tension
   mission, the most sensitive to a plant the controller does not know (open-loop
@@ -16,8 +17,10 @@ eq. 3 pulls up to 1.32x too little and the encoders read up to 14 % short
 back-drive model the wires ``outdoor_trees`` lets out for the traverse hold twice
 their targets and the body rises instead of crossing; without the weighing the
 traverse of the heavier body ends 154 mm from its target (tolerance 0.1 m) and on
-``nominal`` seed 2 (a body 3.8 % heavier than described) 108 mm.
-``flying_anchors`` (~70 CPU-s a run), ``pillar_hall``, ``gantry_2m`` and
+``nominal`` seed 2 (a body 3.8 % heavier than described) 108 mm. The shipped runs
+also check that the log's metadata names the plant (so they fail if ``run``'s
+default is not ``nominal``), the heavier body's that ``review`` prints it.
+``flying_anchors`` (44-50 CPU-s a run), ``pillar_hall`` (35), ``gantry_2m`` and
 ``three_trees`` on seeds 0-2 are measured by hand: docs/simulator.md.
 """
 
