@@ -1,6 +1,6 @@
 """Shipped missions on the ``nominal`` plant (issue 16), ``run``'s default plant.
 
-What runs, to stay inside the suite's CPU budget (9.3 CPU-s in all, measured with
+What runs, to stay inside the suite's CPU budget (14.7 CPU-s in all, measured with
 ``time python -m pytest -n 0 -q`` on this file; the xfail version ran 6 excerpts, ~12):
 
 - ``outdoor_trees`` whole, seeds 0, 1, 2 (~3 CPU-s a seed): the direct-tension
@@ -8,6 +8,9 @@ What runs, to stay inside the suite's CPU budget (9.3 CPU-s in all, measured wit
   tensions hang the body decimetres lower where the wires are shallow);
 - ``frame_8wire`` up to and over the box, seeds 0, 1, 2 (tie, tension-up, lift-off,
   a traverse; ~1.5 CPU-s a seed): pose control with the controller's winch model;
+- ``gantry_2m`` seed 1 and ``three_trees`` seed 2, whole (~2 CPU-s each): the other
+  two short pose-control missions, one seed each, so every cheap shipped mission
+  runs on the default plant;
 - ``outdoor_trees`` up to its traverse on the ``ideal`` plant with a body 5 % heavier
   than described: the lift-off weighs it and the traverse reaches its target.
 
@@ -20,8 +23,9 @@ traverse of the heavier body ends 154 mm from its target (tolerance 0.1 m) and o
 ``nominal`` seed 2 (a body 3.8 % heavier than described) 108 mm. The shipped runs
 also check that the log's metadata names the plant (so they fail if ``run``'s
 default is not ``nominal``), the heavier body's that ``review`` prints it.
-``flying_anchors`` (44-50 CPU-s a run), ``pillar_hall`` (35), ``gantry_2m`` and
-``three_trees`` on seeds 0-2 are measured by hand: docs/simulator.md.
+``flying_anchors`` (44-50 CPU-s a run) and ``pillar_hall`` (35) on seeds 0-2, and
+the other seeds of ``gantry_2m`` and ``three_trees``, are measured by hand:
+docs/simulator.md.
 """
 
 from __future__ import annotations
@@ -42,8 +46,13 @@ ROOT = Path(__file__).resolve().parents[2]
 EXCERPTS = {
     "frame_8wire": ("  - move:\n      name: down_to_hook", "over_the_box"),
     "outdoor_trees": None,
+    "gantry_2m": None,
+    "three_trees": None,
 }
-CASES = [(name, seed) for name in EXCERPTS for seed in (0, 1, 2)]
+#: three seeds where the plant matters most, one each (spread) for the other two
+SEEDS = {"frame_8wire": (0, 1, 2), "outdoor_trees": (0, 1, 2), "gantry_2m": (1,)}
+SEEDS["three_trees"] = (2,)
+CASES = [(name, seed) for name in EXCERPTS for seed in SEEDS[name]]
 
 
 def _run(tmp_path, text, *args):
