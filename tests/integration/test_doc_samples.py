@@ -1,5 +1,5 @@
 """The sample outputs committed in README.md and docs/*.md are what the code prints
-(``python -m tools.doc_samples`` writes them; it masks what varies between runs).
+(``python -m tests.doc_samples`` writes them; it masks what varies between runs).
 
 Checked cheaply: ``check`` and other quick commands run again here, in this process;
 a ``run`` of a shipped mission is rebuilt from the ``run --json`` events of this
@@ -20,29 +20,36 @@ from tests.integration.conftest import MISSIONS, ROOT
 SAMPLES = find_samples()
 
 
-def shipped_run(line: str) -> tuple[str, str | None] | None:
-    """``(mission, --log or None)`` of ``cubix-mission run missions/NAME.yaml [--log L]
-    [--quiet]``, else None."""
+def shipped_run(line: str) -> tuple[str, str | None, str | None] | None:
+    """``(mission, --log or None, --reality or None)`` of ``cubix-mission run
+    missions/NAME.yaml [--log L] [--quiet] [--reality R]``, else None."""
     words = shlex.split(line)
     if words[:2] != ["cubix-mission", "run"] or not words[2].startswith("missions/"):
         return None
     rest = words[3:]
     log = rest[rest.index("--log") + 1] if "--log" in rest else None
-    if [w for w in rest if w not in ("--log", log, "--quiet")]:
+    reality = rest[rest.index("--reality") + 1] if "--reality" in rest else None
+    if [w for w in rest if w not in ("--log", log, "--quiet", "--reality", reality)]:
         return None
-    return words[2].removeprefix("missions/").removesuffix(".yaml"), log
+    return words[2].removeprefix("missions/").removesuffix(".yaml"), log, reality
 
 
 def kind(sample) -> str:
-    """How the test checks ``sample``: ``run``, ``review`` (of a shipped run), ``quick``."""
+    """How the test checks ``sample``: ``run`` (replayed from this session's run of a
+    shipped mission: those run on the ideal plant, tests/integration/conftest.py),
+    ``real`` (a shipped run on another plant, the default: run again), ``review`` (of a
+    shipped run), ``quick``."""
     runs = [line for line in sample.setup if line.startswith("cubix-mission")]
     shown = shlex.split(sample.command)[:2]
     if not runs and shown != ["cubix-mission", "run"]:
         return "quick"
-    if not runs and shipped_run(sample.command):
-        return "run"
-    if shown == ["cubix-mission", "review"] and len(runs) == 1 and shipped_run(runs[0]):
-        return "review"
+    shipped = shipped_run(sample.command)
+    if not runs and shipped:
+        return "run" if shipped[2] == "ideal" else "real"
+    if shown == ["cubix-mission", "review"] and len(runs) == 1:
+        setup = shipped_run(runs[0])
+        if setup and setup[2] == "ideal":
+            return "review"
     return "unknown"
 
 
@@ -63,21 +70,29 @@ def test_the_docs_samples_are_found_and_each_can_be_checked():
 
 @pytest.mark.parametrize("sample", of_kind("quick"), ids=lambda s: s.where)
 def test_quick_sample_is_what_the_command_prints(sample):
-    assert not differences(sample, generate(sample)), "python -m tools.doc_samples"
+    assert not differences(sample, generate(sample)), "python -m tests.doc_samples"
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("sample", of_kind("run"), ids=lambda s: s.where)
 def test_run_sample_is_what_the_run_printed(sample, mission_log, shared_dir):
-    name, _ = shipped_run(sample.command)
+    name = shipped_run(sample.command)[0]
     mission_log(name)
     events = [json.loads(line) for line in (shared_dir / f"{name}.ndjson").read_text().splitlines()]
     printed = replay_run(events, MISSIONS / f"{name}.yaml", f"runs/{name}-20260101T000000Z.mcap")
     text = f"$ {sample.command}\n{printed}"
-    assert not differences(sample, text), "python -m tools.doc_samples"
+    assert not differences(sample, text), "python -m tests.doc_samples"
 
 
-def review_run(sample) -> tuple[str, str | None]:
+@pytest.mark.slow
+@pytest.mark.parametrize("sample", of_kind("real"), ids=lambda s: s.where)
+def test_real_run_sample_is_what_the_run_prints(sample):
+    """The README's run (the default plant, which the session's shared runs do not use):
+    run again (outdoor_trees: about 3 CPU-s)."""
+    assert not differences(sample, generate(sample)), "python -m tests.doc_samples"
+
+
+def review_run(sample) -> tuple[str, str | None, str | None]:
     """``(mission, --log)`` of the shipped run a review sample sets up."""
     return shipped_run(next(line for line in sample.setup if line.startswith("cubix-mission")))
 
@@ -91,7 +106,7 @@ def review_sample_differences(sample, printed: str, log: str) -> str:
     """How ``printed``, ``review LOG`` of this session's run (``log``: its path) of the
     sample's mission, differs from the sample. Checked where the review already runs,
     test_review_logs.py's figure test (a review of frame_8wire costs 1.5 CPU-s)."""
-    _, shown_log = review_run(sample)
+    shown_log = review_run(sample)[1]
     printed = printed.replace(log, shown_log).replace(f"{ROOT}/", "")  # the session's paths
     printed = "\n".join(line for line in printed.splitlines() if not line.startswith("figures: "))
     return differences(sample, f"$ {sample.command}\n{printed}")
