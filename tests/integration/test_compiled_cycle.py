@@ -147,5 +147,7 @@ def test_a_paced_world_runs_compiled_and_keeps_to_the_wall_clock(tmp_path):
     wall = time.monotonic() - start
     assert paced[1].outcome.value == "succeeded"
     assert paced[3].compiled_ticks > 0.95 * round(paced[1].duration * 1000)
-    assert wall >= paced[1].duration / factor
+    from sim.world import PACE_SLACK
+
+    assert wall >= paced[1].duration / factor - PACE_SLACK  # it sleeps once 20 ms ahead
     assert_same(paced, run(path, "batched"))
