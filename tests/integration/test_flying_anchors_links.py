@@ -1,15 +1,16 @@
-"""Flying anchors over real protocols: drone d_a deploys its wire round pillar_a over a
-MAVLink link and over a Tello SDK link, each to a simulated endpoint on an ephemeral
-127.0.0.1 port, with the world stepping the drone (issue 6, item 6).
+"""Flying anchors over real protocols: in one run, drone d_a deploys its wire round
+pillar_a over a Tello SDK link and d_b round pillar_b over a MAVLink link (the shipped
+mission's parallel deploy), each to a simulated endpoint on an ephemeral 127.0.0.1
+port, with the world stepping the drones (issue 6, item 6).
 
-The mission is ``flying_anchors`` reduced to d_a, w_a and pillar_a with its first two
-steps (``deploy_anchor``, ``tension_up``): the full mission over each link would add
-about 6 min to the suite. The reference is d_a in the shipped mission flown over the
-in-process link (the session's ``mission_log("flying_anchors")``, same seed, same
-drone streams). Stated tolerances against it:
+The mission is ``flying_anchors`` with its first two steps (``deploy_both``,
+``tension_up``): the full mission over the links would add minutes to the suite, and
+one paced run for both protocols takes half the wall time of a run for each. The
+reference is the shipped mission flown over the in-process links (the session's
+``mission_log("flying_anchors")``, same seed, same drone streams). Stated tolerances
+against it, per drone:
 
-- winding at the catch within 10 deg (in-process 401.7 deg; measured over the links
-  401-402 deg);
+- winding at the catch within 10 deg (in-process 400-402 deg; over the links 400-402);
 - the anchor held at the same corner (x, y exactly) and loop height within 3 cm;
 - CubiX at the end of tension-up within 1 cm;
 - plus the in-process run's own bounds: clearance, estimate error p95 (3 cm) and max
@@ -18,7 +19,7 @@ drone streams). Stated tolerances against it:
   coarser; measured 6.8 cm max, p95 2.2 cm).
 
 And a link lost mid-deploy (``drone_link_loss`` stops the endpoint) fails the deploy
-step with the link's message, recorded in the log.
+step with the link's message, recorded in the log (d_a alone over MAVLink).
 """
 
 from __future__ import annotations
@@ -51,6 +52,14 @@ TELLO_ESTIMATE_MAX = 0.10
 TELLO_ESTIMATE_P95 = 0.05
 
 
+LINKS = {
+    "mavlink": {"type": "mavlink", "url": "udpin:0.0.0.0:14540"},
+    "tello": {"type": "tello", "host": "192.168.10.1", "port": 8889, "state_port": 8890},
+}
+#: the run over both protocols: drone -> (link kind, its winch, its pillar's position)
+BOTH = {"d_a": ("tello", 0, (0.0, 1.4)), "d_b": ("mavlink", 2, (0.0, -1.4))}
+
+
 def reduced_mission(tmp_path, kind: str, steps: int = 2, faults=None) -> tuple[int, LogReader]:
     """The shipped mission for d_a alone over link ``kind``, its first ``steps`` steps."""
     doc = yaml.safe_load((MISSIONS / "flying_anchors.yaml").read_text())
@@ -59,11 +68,7 @@ def reduced_mission(tmp_path, kind: str, steps: int = 2, faults=None) -> tuple[i
     doc["wires"] = doc["wires"][:1]
     doc["drones"] = doc["drones"][:1]
     # the mission's address is replaced by the endpoint's loopback port
-    doc["drones"][0]["link"] = (
-        {"type": "mavlink", "url": "udpin:0.0.0.0:14540"}
-        if kind == "mavlink"
-        else {"type": "tello", "host": "192.168.10.1", "port": 8889, "state_port": 8890}
-    )
+    doc["drones"][0]["link"] = dict(LINKS[kind])
     deploy = doc["steps"][0]["parallel"]["steps"][0]
     doc["steps"] = [deploy, doc["steps"][1]][:steps]
     if faults:
@@ -74,7 +79,23 @@ def reduced_mission(tmp_path, kind: str, steps: int = 2, faults=None) -> tuple[i
     return run_mission(path, log), LogReader(log)
 
 
-def anchoring(reader, winch: int = 0, drone: str = "d_a") -> dict:
+@pytest.fixture(scope="module")
+def both_links(tmp_path_factory) -> tuple[int, LogReader]:
+    """The shipped mission's parallel deploy and tension-up with each drone on the link
+    :data:`BOTH` gives it (the mission's addresses are replaced by the endpoints'
+    loopback ports)."""
+    doc = yaml.safe_load((MISSIONS / "flying_anchors.yaml").read_text())
+    doc["name"] = "flying_anchors_over_links"
+    for drone in doc["drones"]:
+        drone["link"] = dict(LINKS[BOTH[drone["name"]][0]])
+    doc["steps"] = doc["steps"][:2]
+    tmp = tmp_path_factory.mktemp("links")
+    path, log = tmp / "links.yaml", tmp / "links.mcap"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    return run_mission(path, log), LogReader(log)
+
+
+def anchoring(reader, winch: int = 0, drone: str = "d_a", pillar=(0.0, 1.4)) -> dict:
     """Winding at the catch, the anchor, CubiX at the end of tension-up, closest approach
     and the estimate errors of ``drone``, from the log's truth."""
     t, truth = truth_series(reader)
@@ -86,10 +107,10 @@ def anchoring(reader, winch: int = 0, drone: str = "d_a") -> dict:
     errors = []
     for time, m in reader.read_topic(f"/drone/{drone}/tag"):
         e = m["estimate"]
-        if e["ok"] and e["frame"] == "pillar/pillar_a":
+        if e["ok"] and e["frame"] == f"pillar/pillar_{drone[-1]}":
             i = min(np.searchsorted(t, time), len(t) - 1)
             true = next(d for d in truth[i]["drones"] if d["name"] == drone)["position"]
-            estimate = np.asarray(e["position"]) + [0.0, 1.4, 0.0]  # pillar_a at (0, 1.4)
+            estimate = np.asarray(e["position"]) + [pillar[0], pillar[1], 0.0]
             if time <= end:
                 errors.append(float(np.linalg.norm(estimate - true)))
     return {
@@ -101,21 +122,22 @@ def anchoring(reader, winch: int = 0, drone: str = "d_a") -> dict:
     }
 
 
-@pytest.mark.parametrize("kind", ["mavlink", "tello"])
-def test_anchor_deployed_over_protocol_link_matches_in_process_link(tmp_path, kind, mission_log):
-    code, reader = reduced_mission(tmp_path, kind)
+@pytest.mark.parametrize("drone", sorted(BOTH))
+def test_anchor_deployed_over_protocol_link_matches_in_process_link(both_links, drone, mission_log):
+    kind, winch, pillar = BOTH[drone]
+    code, reader = both_links
     assert code == 0
     steps = {m["name"]: m for _, m in reader.read_topic("/mission/step")}
-    assert steps["deploy_a"]["status"] == steps["tension_up"]["status"] == "succeeded"
+    assert steps[f"deploy_{drone[-1]}"]["status"] == steps["tension_up"]["status"] == "succeeded"
     assert not [m for _, m in reader.read_topic("/mission/fault")]
-    states = [m for _, m in reader.read_topic("/drone/d_a/state")]
+    states = [m for _, m in reader.read_topic(f"/drone/{drone}/state")]
     assert len(states) > 500 and all(s["link_ok"] for s in states)
-    got = anchoring(reader)
+    got = anchoring(reader, winch, drone, pillar)
     ref_code, ref_reader = mission_log("flying_anchors")
     assert ref_code == 0
-    ref = anchoring(ref_reader)
+    ref = anchoring(ref_reader, winch, drone, pillar)
     print(
-        f"{kind}: winding {math.degrees(got['winding']):.1f} deg (in-process "
+        f"{drone} over {kind}: winding {math.degrees(got['winding']):.1f} deg (in-process "
         f"{math.degrees(ref['winding']):.1f}), anchor {np.round(got['anchor'], 3)} "
         f"({np.round(ref['anchor'], 3)}), body {np.round(got['body'], 4)} "
         f"({np.round(ref['body'], 4)}), clearance {got['clearance']:.3f} m, estimate p95 "
