@@ -33,6 +33,18 @@ def _line_intersection(p, d, q, e) -> np.ndarray | None:
 
 
 @njit(cache=True)
+def _linspace(start, stop, num):
+    """``np.linspace(start, stop, num)`` to the bit (``i * step + start``, the last
+    ``stop``), without its Python overhead (8 us of a 20 us side fit)."""
+    out = np.empty(num)
+    step = (stop - start) / (num - 1)
+    for i in range(num):
+        out[i] = i * step + start
+    out[num - 1] = stop
+    return out
+
+
+@njit(cache=True)
 def _bilinear(patch, x, y):
     """``patch`` at (x, y) [px], bilinear, the border replicated (cv2.BORDER_REPLICATE)."""
     h, w = patch.shape
@@ -139,8 +151,8 @@ def refine_corners_by_edges(
             trim = min(0.3, (reach + 1.5) / length)
             count = int(min(max(length / 1.5, 6), 60))
             a, b = current[i], current[(i + 1) % 4]
-            along = np.linspace(trim, 1.0 - trim, count)
-            offsets = np.linspace(-reach, reach, int(np.ceil(2 * reach / 0.25)) + 1)
+            along = _linspace(trim, 1.0 - trim, count)
+            offsets = _linspace(-reach, reach, math.ceil(2 * reach / 0.25) + 1)
             points = np.empty((count, 2))
             found = _edge_points(patch, a - origin, b - origin, outward, along, offsets, points)
             if found < 4:

@@ -372,3 +372,15 @@ def test_bad_images_raise(image, match):
 def test_bad_limits_raise(kwargs, match):
     with pytest.raises(ConfigError, match=match):
         TagPoseLimits(**kwargs)
+
+
+def test_edge_refinement_linspace_is_numpys_to_the_bit():
+    """The edge fit's sample positions come from a compiled linspace: the same floats
+    as ``np.linspace`` (so the refined corners did not move when it replaced it)."""
+    from drone.corner_refinement import _linspace
+
+    rng = np.random.default_rng(3)
+    for _ in range(2000):
+        start = rng.uniform(-5.0, 5.0)
+        stop, num = start + rng.uniform(0.01, 10.0), int(rng.integers(2, 80))
+        np.testing.assert_array_equal(_linspace(start, stop, num), np.linspace(start, stop, num))
