@@ -1,5 +1,5 @@
 """The benchmark figures marked in the docs name rows that ``python -m benchmarks``
-writes, and ``python -m tools.bench_docs`` rewrites exactly those figures."""
+writes, and ``python -m benchmarks.render_docs`` rewrites exactly those figures."""
 
 from __future__ import annotations
 
@@ -66,4 +66,4 @@ def test_the_docs_give_the_committed_results():
     results = json.loads(RESULTS.read_text())["results"]
     for path in doc_files():
         text = path.read_text()
-        assert render(text, results) == text, f"python -m tools.bench_docs {RESULTS.name}"
+        assert render(text, results) == text, f"python -m benchmarks.render_docs {RESULTS.name}"
