@@ -1,4 +1,6 @@
-"""Closed-loop real-time factor of each shipped mission (controller at 1 kHz, logging on)."""
+"""Closed-loop real-time factor of each shipped mission (controller at 1 kHz, logging on),
+on the plant ``cubix-mission run`` simulates by default (the mission's ``reality:``, else
+``nominal``)."""
 
 from __future__ import annotations
 
@@ -16,8 +18,12 @@ MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 
 
 def _run(path: Path, log: Path | None) -> tuple[float, float, list[float]]:
+    from cubix_mission.cli import DEFAULT_REALITY
+    from cubix_mission.mission.reality_schema import reality_from_argument
+
     mission = load_mission(path)
-    backend, world = backend_for_mission(mission)
+    reality = mission.reality or reality_from_argument(DEFAULT_REALITY)
+    backend, world = backend_for_mission(mission, reality=reality)
     telemetry = None
     logger = None
     if log is not None:
