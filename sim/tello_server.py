@@ -372,7 +372,9 @@ class SimTelloServer:
             # a Tello answers once it hovers; the drone takes velocity commands from then
             done = d.flying and d.phase == "fly"
         elif p["kind"] == "land":
-            done = not d.flying
+            # on the ground with the motors stopped: touchdown ends the landing phase
+            # (``flying`` is false already in the last millimetre of the descent)
+            done = d.phase == "idle"
         if done:
             self.pending = None
             self._send("ok", p["addr"])
