@@ -35,7 +35,13 @@ from cubix_mission.operator import OperatorInputs, add_operator_arguments
 from cubix_mission.plan_cli import add_plan_parser, run_plan
 from cubix_mission.review.report import add_review_parser, run_review
 from cubix_mission.run_summary import finished_event, print_summary, started_line
-from cubix_mission.stop_signals import STOP_SIGNALS, StartupInterrupted, startup_signal
+from cubix_mission.stop_signals import (
+    STOP_SIGNALS,
+    StartupInterrupted,
+    pending_stop,
+    raise_if_stopped,
+    startup_signal,
+)
 from cubix_mission.sweep_cli import add_sweep_parser, run_sweep_command
 
 log = logging.getLogger("cubix_mission")
@@ -365,6 +371,7 @@ def _run_mission(args, argv) -> int:
         mission_name=mission.name,
         reality=_reality_record(reality),
     )
+    raise_if_stopped()  # a signal during the imports so far: no log, nothing moved
     inputs = OperatorInputs(args, human)  # --mavlink: a port that cannot be served is exit 2
     logger = with_live_view(RunLogger(path, metadata=metadata), args.live, human, mission)
     try:
@@ -448,6 +455,9 @@ def _execute(args, mission, backend, world, logger, path, backend_name, observer
         executor.request_stop(signal.Signals(signum).name)
 
     _install_stop_handlers(on_signal)
+    kept = pending_stop()  # a signal during an import since the log was opened
+    if kept is not None:
+        executor.request_stop(kept)
     if args.json:
         observer.emit(
             "run_started",

@@ -16,6 +16,7 @@ from cubix_mission.stop_signals import (
     EXIT_STOPPED,
     STOP_SIGNALS,
     StartupInterrupted,
+    raise_if_stopped,
     startup_signal,
 )
 
@@ -28,6 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from cubix_mission.cli import main as cli_main
 
+        raise_if_stopped()  # a signal during the imports
         return cli_main(argv)
     except StartupInterrupted as e:
         print(f"stopped by {e} before the run started (nothing moved)", file=sys.stderr)
