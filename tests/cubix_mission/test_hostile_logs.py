@@ -24,6 +24,9 @@ from cubix_mission.log import LogReader, RunLogger, run_metadata
 from cubix_mission.schemas import topic_definition
 from cubix_mission.schemas.encoding import METADATA_NAME, encode_metadata
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("hostile_logs")
+
 SEED = 20250314
 N_MUTANTS = 60
 DEEP = 100_000

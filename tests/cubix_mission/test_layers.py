@@ -17,6 +17,9 @@ from pathlib import Path
 
 import pytest
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("layers")
+
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("drone", "cubix_mission", "sim")
 #: (importer's package, imported package): forbidden

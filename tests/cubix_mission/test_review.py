@@ -16,6 +16,9 @@ from cubix_mission.log import RunLogger, run_metadata
 from cubix_mission.review import ReviewSettings
 from cubix_mission.review.intervals import flag_intervals, flagged_time, sample_spans
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("review")
+
 ROOT = Path(__file__).resolve().parents[2]
 DT = 0.01  # logging period of the synthetic robot topics [s]
 WIRES = ("a", "b", "c", "d")

@@ -26,6 +26,9 @@ from tests.cubix_mission.test_review import (
     write_failed_run,
 )
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("review_figures")
+
 
 @pytest.fixture(scope="module")
 def failed_run(tmp_path_factory) -> Path:

@@ -9,7 +9,8 @@ import pytest
 from cubix_mission.cli import main
 from cubix_mission.log import LogReader
 
-pytestmark = pytest.mark.slow
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("faults")]
 ROOT = Path(__file__).resolve().parents[2]
 T_FAULT = 5.0
 

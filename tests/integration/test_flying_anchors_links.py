@@ -41,7 +41,8 @@ from tests.integration.test_flying_anchors import (
     windows,
 )
 
-pytestmark = pytest.mark.slow
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("links")]
 WINDING_TOLERANCE = math.radians(10.0)
 ANCHOR_HEIGHT_TOLERANCE = 0.03
 BODY_TOLERANCE = 0.01

@@ -22,6 +22,9 @@ from cubix_mission.cli import main
 from cubix_mission.log import LogReader
 from cubix_mission.progress import StepEvent, TerminalProgress
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("progress")
+
 ROOT = Path(__file__).resolve().parents[2]
 HEAD = (ROOT / "missions" / "outdoor_trees.yaml").read_text().split("steps:\n")[0]
 STEPS = """steps:

@@ -17,6 +17,9 @@ from cubix_mission.planning.equilibrium import solve_equilibrium
 from cubix_mission.preflight import check_mission
 from cubix_mission.spatial import matrix_from_rpy
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("equilibrium")
+
 
 @pytest.fixture(scope="module")
 def trees():

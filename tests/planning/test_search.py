@@ -17,6 +17,9 @@ from cubix_mission.planning.task import task_of
 from cubix_mission.preflight import Disturbance
 from tests.planning.sites import FRAME, load
 
+# one xdist worker runs the whole module: its module-scoped fixture is built once
+pytestmark = pytest.mark.xdist_group("search")
+
 
 @pytest.fixture(scope="module")
 def frame():
