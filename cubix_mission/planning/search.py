@@ -161,11 +161,17 @@ def search(
     ``time_limit`` [s] the node budget is set from the node rate of a short first
     run so the whole search ends within about that time.
     """
-    t0 = time.perf_counter()
     I = problem.valid.shape[0]
     n_used = I if n_used is None else n_used
     if not 6 <= n_used <= min(I, problem.valid.shape[1]):
         raise ValueError(f"cannot search for {n_used} wires with {I} winches")
+    # the kernels compile (or load from numba's cache) before the clock starts: on the
+    # first plan after an install the compile took the time budget (three_trees: no
+    # flyable layout, -1.0 N, against 57.8 N once cached)
+    start = _random_start(problem, n_used, np.random.default_rng(seed))
+    if start is not None:
+        _score(problem, start)
+    t0 = time.perf_counter()
     limit = 20.0 if time_limit is None else 0.3 * time_limit
     heuristic = local_search(
         problem, n_used, starts=starts, seed=seed, target=target, time_limit=limit
@@ -193,7 +199,9 @@ def search(
     if time_limit is None:
         assign, margin, nodes, finished = run(max_nodes)
     else:
-        run(1)  # compiles the kernel on a cold cache: not part of the node rate
+        t_compile = time.perf_counter()
+        run(1)  # compiles the kernel on a cold cache: not part of the time budget
+        t0 += time.perf_counter() - t_compile
         t1 = time.perf_counter()
         probe = 2000
         assign, margin, nodes, finished = run(probe)
