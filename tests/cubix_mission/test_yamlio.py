@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from cubix_mission import yamlio
+from cubix_mission import yaml_loader, yamlio
 from cubix_mission.errors import MissionError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -17,17 +17,17 @@ FILES = sorted((ROOT / "missions").glob("*.yaml")) + [ROOT / "cubix_mission/data
 
 
 def _python_load(text: str):
-    loader = yamlio._NoAliasLoader(text)
+    loader = yaml_loader._NoAliasLoader(text)
     try:
         lines: dict = {}
-        return yamlio._construct(loader.get_single_node(), (), lines, 0, loader), lines
+        return yaml_loader._construct(loader.get_single_node(), (), lines, 0, loader), lines
     finally:
         loader.dispose()
 
 
 @pytest.mark.parametrize("path", FILES, ids=lambda p: p.name)
 def test_libyaml_loader_gives_the_python_loaders_data_and_lines(path):
-    assert yamlio._LOADER is not yamlio._NoAliasLoader  # libyaml is there (PyYAML wheels)
+    assert yaml_loader._LOADER is not yaml_loader._NoAliasLoader  # libyaml is there (PyYAML wheels)
     doc = yamlio.load_yaml(path)
     data, lines = _python_load(path.read_text())
     assert doc.data == data and doc.lines == lines
@@ -55,7 +55,7 @@ def test_refusals_name_the_line(text, message, loader, monkeypatch):
     """The same refusal at the same line with libyaml's parser or PyYAML's own: a
     libyaml without a nesting bound (0.2.5) must not end in a RecursionError."""
     if loader == "python":
-        monkeypatch.setattr(yamlio, "_LOADER", yamlio._NoAliasLoader)
+        monkeypatch.setattr(yaml_loader, "_LOADER", yaml_loader._NoAliasLoader)
     with pytest.raises(MissionError) as e:
         yamlio.load_yaml("m.yaml", text=text)
     assert re.match(message, str(e.value)), str(e.value)
