@@ -18,12 +18,10 @@ MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 
 
 def _run(path: Path, log: Path | None) -> tuple[float, float, list[float]]:
-    from cubix_mission.cli import DEFAULT_REALITY
-    from cubix_mission.mission.reality_schema import reality_from_argument
+    from cubix_mission.cli import default_plant
 
     mission = load_mission(path)
-    reality = mission.reality or reality_from_argument(DEFAULT_REALITY)
-    backend, world = backend_for_mission(mission, reality=reality)
+    backend, world = backend_for_mission(mission, reality=default_plant(mission))
     telemetry = None
     logger = None
     if log is not None:

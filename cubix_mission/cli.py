@@ -282,17 +282,25 @@ def _run(args, argv) -> int:
 DEFAULT_REALITY = "nominal"
 
 
+def default_plant(mission, backend_name: str = "sim"):
+    """The plant ``run`` simulates without ``--reality`` (also what the benchmarks time):
+    the mission's ``reality:``, else :data:`DEFAULT_REALITY` on the simulator (issue 16:
+    a run tests the controller against a CubiX it does not know exactly). Another
+    backend gets no default (it is the plant)."""
+    from cubix_mission.mission.reality_schema import reality_from_argument
+
+    if mission.reality is not None or backend_name != "sim":
+        return mission.reality
+    return reality_from_argument(DEFAULT_REALITY)
+
+
 def _reality(args, mission, backend_name: str = "sim"):
-    """The plant of a simulated run: ``--reality``, else the mission's ``reality:``, else
-    :data:`DEFAULT_REALITY` on the simulator (issue 16: a run tests the controller
-    against a CubiX it does not know exactly; ``--reality ideal`` for exact answers).
-    Another backend gets no default (it is the plant)."""
+    """The plant of a simulated run: ``--reality`` (``ideal`` for exact answers), else
+    :func:`default_plant`."""
     from cubix_mission.mission.reality_schema import reality_from_argument
 
     if args.reality is None:
-        if mission.reality is not None or backend_name != "sim":
-            return mission.reality
-        return reality_from_argument(DEFAULT_REALITY)
+        return default_plant(mission, backend_name)
     try:
         return reality_from_argument(args.reality)
     except MissionError as e:  # the flag is bad, not the mission file

@@ -42,7 +42,7 @@ _pending: list[str] = []
 _DEFER_IN = ("<frozen importlib", f"{os.sep}numba{os.sep}", f"{os.sep}llvmlite{os.sep}")
 
 
-def _in_import(frame) -> bool:
+def _must_defer(frame) -> bool:
     """Whether ``frame`` runs inside an import or numba's machinery (:data:`_DEFER_IN`)."""
     while frame is not None:
         name = frame.f_code.co_filename
@@ -59,7 +59,7 @@ def startup_signal(signum, frame):
     a SIGINT 0.3 s into the start-up ended in a segmentation fault, no message; raised
     in llvmlite's cache callback it was printed and swallowed, and the run went on)."""
     name = signal.Signals(signum).name
-    if _in_import(frame):
+    if _must_defer(frame):
         _pending.append(name)
         return
     raise StartupInterrupted(name)
