@@ -23,8 +23,14 @@ loss so a bad sample does not drag the fit), then reports per wire:
   ``noise_floor``: a perfect fit of few samples does not prove a small error);
 - an observability check on ``J``: its singular values. A wire whose poses do
   not determine its unknowns (rank below the number of unknowns, or a worst
-  1-sigma direction above ``max_uncertainty``) is refused with the direction
-  the poses cannot see.
+  1-sigma direction above its tolerance) is refused with the direction the poses
+  cannot see. The tolerance is ``max_uncertainty`` or, for a far anchor, the
+  angle ``max_angle`` seen from the body, whichever is larger: an anchor error
+  ``d`` across a wire of length ``L`` turns the wire by ``d / L`` and changes its
+  length over a move ``s`` by about ``d s / L``, so what a far anchor may be off
+  by grows with ``L``. At the default 1 deg a 0.5 m move shifts a wire's predicted
+  length by about 9 mm per sigma (the wire-length monitor allows 5 cm) and its
+  tension direction by 1 deg (1.7 % of the tension sideways).
 
 Small excitations determine an anchor's position across the wire well and its
 distance along the wire together with the offset only weakly (both change the
@@ -213,6 +219,7 @@ def estimate_anchors(
     names: Sequence[str] | None = None,
     noise_floor: float = 2e-4,
     max_uncertainty: float = 0.01,
+    max_angle: float = np.radians(1.0),
 ) -> Calibration:
     """Fit each wire's anchor (and length offset) to the samples (module docstring).
 
@@ -228,8 +235,11 @@ def estimate_anchors(
         names: wire names for the report.
         noise_floor: the least residual standard deviation taken for the
             uncertainty [m] (the encoder's and odometry's resolution).
-        max_uncertainty: a wire whose worst 1-sigma anchor direction exceeds this is
-            refused as not determined by the poses [m].
+        max_uncertainty: a wire whose worst 1-sigma anchor direction exceeds this, and
+            ``max_angle`` times the wire's length, is refused as not determined by the
+            poses [m].
+        max_angle: that 1-sigma over the wire's median length may reach this [rad]
+            (0: ``max_uncertainty`` alone).
 
     Raises:
         CalibrationError: bad shapes or values, or a fit that failed.
@@ -247,12 +257,14 @@ def estimate_anchors(
         raise CalibrationError(f"{len(offsets)} offsets for {m} wires (None: estimate)")
     if not noise_floor > 0.0 or not max_uncertainty > 0.0:
         raise CalibrationError("noise_floor and max_uncertainty must be > 0 m")
+    if not 0.0 <= max_angle < np.pi / 2:
+        raise CalibrationError(f"max_angle {max_angle!r} rad is not in [0, pi/2)")
     out, refused = [], []
     for i in range(m):
         known = offsets[i]
         w, problem = _fit_wire(
             names[i], exits[i], anchors[i], P, R, E[:, i], S[:, i], known, noise_floor,
-            max_uncertainty,
+            max_uncertainty, max_angle,
         )  # fmt: skip
         out.append(w)
         if problem:
@@ -267,7 +279,7 @@ def estimate_anchors(
     return Calibration(tuple(out), n)
 
 
-def _fit_wire(name, exit_b, anchor0, P, R, e, stretch, known, noise_floor, max_unc):
+def _fit_wire(name, exit_b, anchor0, P, R, e, stretch, known, noise_floor, max_unc, max_angle):
     with_offset = known is None
     k = 4 if with_offset else 3
     n = len(e)
@@ -321,12 +333,19 @@ def _fit_wire(name, exit_b, anchor0, P, R, e, stretch, known, noise_floor, max_u
     if np.all(np.isfinite(pos_cov)):
         eig, vec = np.linalg.eigh(pos_cov)
         worst = float(np.sqrt(max(eig[-1], 0.0)))
-        if problem is None and worst > max_unc:
+        length = float(np.median(predicted_lengths(a, 0.0, exit_b, P, R, 1.0)))
+        tolerance = max(max_unc, np.tan(max_angle) * length)
+        if problem is None and worst > tolerance:
+            far = (
+                f" ({np.degrees(max_angle):.2f} deg at its {length:.2f} m)"
+                if tolerance > max_unc
+                else ""
+            )
             problem = (
                 f"1-sigma {worst * 1000:.1f} mm along {_fmt(vec[:, -1])} exceeds "
-                f"{max_unc * 1000:.1f} mm (condition {sv[0] / sv[-1]:.3g}): the poses barely "
-                "change this wire's length along that direction; use larger pose offsets"
-                + (" or give the length offset" if with_offset else "")
+                f"{tolerance * 1000:.1f} mm{far} (condition {sv[0] / sv[-1]:.3g}): the poses "
+                "barely change this wire's length along that direction; use larger pose "
+                "offsets" + (" or give the length offset" if with_offset else "")
             )
         sig = np.sqrt(np.clip(np.diag(pos_cov), 0.0, None))
     else:

@@ -127,22 +127,52 @@ def test_poses_at_one_position_do_not_determine_an_anchor():
 def test_small_poses_do_not_separate_an_anchor_from_its_offset():
     P, R = excitation()
     E = samples(NOMINAL, P, R, np.zeros((len(P), 8)), np.zeros(8), 0.0, np.random.default_rng(7))
+    # w3's wire is 0.65 m long at the centre: its tolerance is 1 deg there, tan(1 deg) *
+    # 0.65 m = 11.3 mm, above the absolute 10 mm
+    length = np.linalg.norm(NOMINAL[3] - CENTRE - EXITS[3])
+    assert f"{np.tan(np.radians(1.0)) * length * 1000:.1f}" == "11.3"
     with pytest.raises(
-        UnobservableAnchor, match=r"w3: 1-sigma [0-9.]+ mm along .* exceeds 10.0 mm"
+        UnobservableAnchor,
+        match=r"w3: 1-sigma [0-9.]+ mm along .* exceeds 11.3 mm \(1.00 deg at its 0.65 m\)",
     ):
         estimate_anchors(EXITS, NOMINAL, P, R, E, noise_floor=1e-4)
 
 
 def test_only_the_undetermined_anchor_is_named():
     # an anchor 200 m away: the poses turn its wire by 0.1 mrad, so its side is unseen
+    # (with the absolute tolerance alone: max_angle 0)
     anchors = np.array([NOMINAL[0], [0.5, 0.5, 200.0]])
     P, R = excitation()
     E = samples(anchors, P, R, np.zeros((len(P), 2)), np.zeros(2), 0.0,
                 np.random.default_rng(9), EXITS[[0, 5]])  # fmt: skip
     with pytest.raises(UnobservableAnchor, match=r"determine 1 anchor\(s\): far: 1-sigma") as info:
         estimate_anchors(EXITS[[0, 5]], anchors, P, R, E, offsets=[0.0, 0.0],
-                         names=["near", "far"])  # fmt: skip
+                         names=["near", "far"], max_angle=0.0)  # fmt: skip
     assert info.value.wires == ("far",)
+
+
+def test_a_far_anchor_is_judged_by_the_angle_it_is_known_to():
+    # an anchor 8 m away, 0.1 mm noise, +-3 cm poses: its side is known to 17 mm, past
+    # the absolute 10 mm but well within 1 deg (140 mm at 8 m); with 0.3 mm poses the
+    # angle too is unknown and it is refused
+    rng = np.random.default_rng(10)
+    true = np.array([[8.0, 0.3, 1.2]])
+    nominal = true + [[0.06, -0.08, 0.05]]
+    P, R = excitation()
+    E = samples(true, P, R, np.zeros((len(P), 1)), np.zeros(1), 1e-4, rng, EXITS[[0]])
+    with pytest.raises(UnobservableAnchor, match=r"exceeds 10.0 mm \(condition"):
+        estimate_anchors(EXITS[[0]], nominal, P, R, E, offsets=[0.0], noise_floor=1e-4,
+                         max_angle=0.0)  # fmt: skip
+    (w,) = estimate_anchors(EXITS[[0]], nominal, P, R, E, offsets=[0.0], noise_floor=1e-4).wires
+    assert 0.01 < w.anchor_sigma_max < np.tan(np.radians(1.0)) * 8.0
+    err = w.anchor - true[0]
+    assert float(err @ np.linalg.solve(w.covariance, err)) < 16.3  # 3 dof, 99.9 %
+    assert np.linalg.norm(err) < 0.05 < np.linalg.norm(nominal - true)
+    P, R = excitation(step=3e-4, angle_deg=0.05)
+    E = samples(true, P, R, np.zeros((len(P), 1)), np.zeros(1), 1e-4, rng, EXITS[[0]])
+    far = r"exceeds 13[0-9.]+ mm \(1.00 deg at its 7.[0-9]+ m"
+    with pytest.raises(UnobservableAnchor, match=far):
+        estimate_anchors(EXITS[[0]], nominal, P, R, E, offsets=[0.0], noise_floor=1e-4)
 
 
 @pytest.mark.parametrize(

@@ -74,7 +74,9 @@ class CalibrateAnchorsParams(StepParams):
     max_tension: tension bound during the step [N] (None: the mission's).
     estimate_offsets: fit each wire's length offset too (needs large poses).
     max_residual: a wire's RMS residual above this fails the step [m].
-    max_uncertainty: an anchor's worst 1-sigma above this fails the step [m].
+    max_uncertainty: an anchor's worst 1-sigma above this fails the step [m] ...
+    max_angle: ... unless it is within this angle seen from the body [rad] (a far
+        anchor: :func:`~cubix_mission.calibration.estimate_anchors`).
     noise_floor: the least residual spread taken for the uncertainty [m].
     """
 
@@ -88,6 +90,7 @@ class CalibrateAnchorsParams(StepParams):
     estimate_offsets: bool
     max_residual: float
     max_uncertainty: float
+    max_angle: float
     noise_floor: float
 
     @classmethod
@@ -116,13 +119,15 @@ class CalibrateAnchorsParams(StepParams):
         estimate = p.boolean("estimate_offsets", False)
         max_res = p.number("max_residual", 0.002, lo=0.0, lo_open=True, hi=1.0, unit="m")
         max_unc = p.number("max_uncertainty", 0.01, lo=0.0, lo_open=True, hi=1.0, unit="m")
+        max_angle = p.number("max_angle_deg", 1.0, lo=0.0, hi=10.0, unit="deg")
         floor = p.number("noise_floor", 2e-4, lo=0.0, lo_open=True, hi=0.1, unit="m")
-        values = (poses, move_time, settle, average, estimate, max_res, max_unc, floor)
+        values = (poses, move_time, settle, average, estimate, max_res, max_unc, max_angle, floor)
         if not all_set(*values) or (p.raw("wires", "all") != "all" and wires is None):
             return None
         return cls(
             tuple(wires) if wires is not None else None, around, tuple(poses), move_time,
-            settle, average, max_tension, bool(estimate), max_res, max_unc, floor,
+            settle, average, max_tension, bool(estimate), max_res, max_unc,
+            float(np.radians(max_angle)), floor,
         )  # fmt: skip
 
 
@@ -211,6 +216,9 @@ class CalibrateAnchorsStep(Step):
         if ctx.pose_controller is not None:
             ctx.pose_controller.reset()
         self.samples: list[tuple] = []
+        self._nominal = np.array([ctx.attached[n].anchor_position for n in self.wires])
+        self._offsets0 = [float(ctx.length_offsets.get(n, 0.0)) for n in self.wires]
+        self.refined = 0
         self._begin_leg(ctx)
 
     def _begin_leg(self, ctx: RunContext) -> None:
@@ -238,6 +246,8 @@ class CalibrateAnchorsStep(Step):
             return StepStatus.RUNNING
         if self._acc:
             self.samples.append(_average(self._acc))
+            if len(self.samples) >= 4 and any(self.sampled[self.leg + 2 :]):
+                self._refine(ctx)
         self.leg += 1
         if self.leg + 1 < len(self.path):
             self._begin_leg(ctx)
@@ -260,29 +270,53 @@ class CalibrateAnchorsStep(Step):
             f,
         )
 
+    def _fit(self, ctx: RunContext):
+        """:func:`estimate_anchors` on the poses sampled so far, from the anchors and
+        offsets the step started with."""
+        p = self.params
+        P, R, E, F = (np.array([x[j] for x in self.samples]) for j in range(4))
+        tensions = None if np.any(~np.isfinite(F)) else np.clip(F, 0.0, None)
+        return estimate_anchors(
+            ctx.robot.exit_points_in_body[self.winches], self._nominal, P, R, E,
+            tensions=tensions, axial_stiffness=ctx.robot.wire.axial_stiffness,
+            offsets=None if p.estimate_offsets else self._offsets0, names=self.wires,
+            noise_floor=p.noise_floor, max_uncertainty=p.max_uncertainty,
+            max_angle=p.max_angle,
+        )  # fmt: skip
+
+    def _refine(self, ctx: RunContext) -> None:
+        """Between poses: the anchors the poses so far determine, in use for the rest of
+        the excitation (with anchors 10 cm off the later, rotated poses otherwise turn
+        the body past the pose monitor's limit). A fit the checks refuse changes
+        nothing; the final fit starts again from the nominal anchors."""
+        try:
+            cal = self._fit(ctx)
+        except CalibrationError:
+            return
+        if all(w.residual_rms <= self.params.max_residual for w in cal.wires):
+            ctx.set_anchors(
+                {w.name: w.anchor for w in cal.wires}, {w.name: w.offset for w in cal.wires}
+            )
+            self.refined += 1
+
+    def _restore(self, ctx: RunContext) -> None:
+        """The anchors and offsets the step started with (a refused final fit)."""
+        if self.refined:
+            ctx.set_anchors(
+                dict(zip(self.wires, self._nominal, strict=True)),
+                dict(zip(self.wires, self._offsets0, strict=True)),
+            )
+
     def _finish(self, ctx: RunContext) -> StepStatus:
         p = self.params
-        P = np.array([x[0] for x in self.samples])
-        R = np.array([x[1] for x in self.samples])
-        E = np.array([x[2] for x in self.samples])
-        F = np.array([x[3] for x in self.samples])
-        tensions = None if np.any(~np.isfinite(F)) else np.clip(F, 0.0, None)
-        nominal = np.array([ctx.attached[n].anchor_position for n in self.wires])
-        offsets = (
-            None if p.estimate_offsets else [ctx.length_offsets.get(n, 0.0) for n in self.wires]
-        )
-        message = {"t": ctx.clock.now(), "step": self.spec.name, "num_poses": len(P)}
+        message = {"t": ctx.clock.now(), "step": self.spec.name, "num_poses": len(self.samples)}
         try:
-            cal = estimate_anchors(
-                ctx.robot.exit_points_in_body[self.winches], nominal, P, R, E,
-                tensions=tensions, axial_stiffness=ctx.robot.wire.axial_stiffness,
-                offsets=offsets, names=self.wires, noise_floor=p.noise_floor,
-                max_uncertainty=p.max_uncertainty,
-            )  # fmt: skip
+            cal = self._fit(ctx)
         except CalibrationError as exc:
             partial = getattr(exc, "calibration", None)
             entries = [] if partial is None else [_entry(w) for w in partial.wires]
             self._log(ctx, {**message, "status": "refused", "message": str(exc), "wires": entries})
+            self._restore(ctx)
             return self.fail(f"anchors not calibrated: {exc}")
         high = [w for w in cal.wires if w.residual_rms > p.max_residual]
         entries = [_entry(w) for w in cal.wires]
@@ -293,13 +327,14 @@ class CalibrateAnchorsStep(Step):
                 "slipping wire, or an anchor that moves)"
             )
             self._log(ctx, {**message, "status": "refused", "message": reason, "wires": entries})
+            self._restore(ctx)
             return self.fail(f"anchors not calibrated: {reason}")
         ctx.set_anchors(
             {w.name: w.anchor for w in cal.wires}, {w.name: w.offset for w in cal.wires}
         )
         worst = max(cal.wires, key=lambda w: np.linalg.norm(w.correction))
         text = (
-            f"{len(cal.wires)} anchors from {len(P)} poses: largest correction "
+            f"{len(cal.wires)} anchors from {len(self.samples)} poses: largest correction "
             f"{np.linalg.norm(worst.correction) * 1000:.1f} mm ({worst.name}), worst 1-sigma "
             f"{max(w.anchor_sigma_max for w in cal.wires) * 1000:.1f} mm, residual RMS "
             f"{cal.residual_rms * 1000:.2f} mm"

@@ -99,10 +99,87 @@ def test_a_wire_whose_readings_do_not_fit_fails_on_its_residuals(tmp_path):
 
         backend.script(script)
 
-    result, ev, *_ = run(tmp_path, TIE + CALIBRATE, head=FRAME, setup=setup, position=FRAME_START)
+    result, ev, _, ex = run(
+        tmp_path, TIE + CALIBRATE, head=FRAME, setup=setup, position=FRAME_START
+    )
     assert result.outcome is RunOutcome.FAILED
     message = ev.message("cal", "failed")
     assert "w3" in message and ("residuals above 2.0 mm RMS" in message or "1-sigma" in message)
+    for name, wire in ex.ctx.attached.items():
+        np.testing.assert_array_equal(wire.anchor_position, ex.mission.wire(name).anchor_position)
+
+
+def test_a_refusal_after_fits_were_taken_up_puts_the_nominal_anchors_back(tmp_path):
+    # w3 slips 2 cm at the 10th pose: the fits after the 4th to the 9th were in use,
+    # the final one is refused on w3's residuals
+    def setup(backend, ex):
+        offset_anchors(OFFSETS)(backend, ex)
+        inner = backend._script
+
+        def script(b, t):
+            inner(b, t)
+            if t > 12.5:
+                b.length_offsets[3] = 0.02
+
+        backend.script(script)
+
+    seen = []
+
+    def spy(ex):
+        original = ex.ctx.set_anchors
+
+        def set_anchors(anchors, offsets):
+            seen.append(dict(anchors))
+            original(anchors, offsets)
+
+        ex.ctx.set_anchors = set_anchors
+
+    def both(backend, ex):
+        setup(backend, ex)
+        spy(ex)
+
+    result, ev, _, ex = run(tmp_path, TIE + CALIBRATE, head=FRAME, setup=both, position=FRAME_START)
+    assert result.outcome is RunOutcome.FAILED
+    assert "residuals above 2.0 mm RMS: w3" in ev.message("cal", "failed")
+    assert len(seen) >= 3  # fits taken up, then the nominal anchors put back
+    for name, wire in ex.ctx.attached.items():
+        nominal = ex.mission.wire(name).anchor_position
+        assert np.linalg.norm(seen[0][name] - nominal) > 0.01
+        np.testing.assert_array_equal(wire.anchor_position, nominal)
+
+
+def test_the_anchors_found_so_far_are_used_for_the_rest_of_the_excitation(tmp_path):
+    # after the 4th pose the fit is taken up: the later poses are flown on anchors near
+    # the truth, not on the nominal ones 3-9 cm off
+    in_use: list[tuple[float, float]] = []
+
+    def setup(backend, ex):
+        offset_anchors(OFFSETS)(backend, ex)
+        inner = backend._script
+
+        def script(b, t):
+            inner(b, t)
+            ctx = ex.ctx
+            if len(ctx.attached) == 8 and len(b.anchors) == 8:
+                truth = [b.anchors[ctx.attached[n].winch] for n in ctx.layout.names]
+                err = np.linalg.norm(ctx.layout.anchors_in_world - truth, axis=1).max()
+                in_use.append((t, float(err)))
+
+        backend.script(script)
+
+    result, ev, _, ex = run(
+        tmp_path, TIE + CALIBRATE + MOVE, head=FRAME, setup=setup, position=FRAME_START
+    )
+    assert result.outcome is RunOutcome.SUCCEEDED, result.message
+    t_cal = [t for t, _ in in_use]
+    errors = np.array([e for _, e in in_use])
+    assert errors[0] > 0.03  # the nominal anchors at the start
+    # per leg: 1 s move + 0.1 s settle + 0.1 s average; the 4th pose is sampled by the
+    # end of leg 5 (the first leg goes to the centre), 6.0 s after the step starts
+    start = t_cal[0]
+    later = errors[np.array(t_cal) > start + 6.2]
+    before = errors[np.array(t_cal) < start + 5.0]
+    assert before.min() > 0.03 and later.max() < 0.006, (before.min(), later.max())
 
 
 def test_too_few_poses_is_a_file_error(tmp_path):
