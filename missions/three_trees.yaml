@@ -6,6 +6,12 @@ description: '8 wires to three trees and their branches: lift off the ground and
 robot: cubix
 backend: sim
 seed: 0
+control:
+  gains:
+    # twice the default drum damping: the trees' long, shallow wires otherwise let
+    # the drum-on-wire mode settle into a 5-7 Hz slack/snap limit cycle in `back` on
+    # the nominal plant (16 mm RMS, seed 2; docs/simulator.md)
+    wire_damping: 300.0
 environment:
   trees:
   - name: oak
