@@ -16,7 +16,7 @@ against it, per drone:
 - plus the in-process run's own bounds: clearance, estimate error p95 (3 cm) and max
   (6 cm; over Tello 10 cm: the Tello reports its velocity in whole dm/s and its yaw in
   whole degrees at 10 Hz, and has no position, so its odometry between tag fixes is
-  coarser; measured 6.8 cm max, p95 2.2 cm).
+  coarser; measured at f2d33ee: 5.0 cm max, p95 2.3 cm; 6.8 cm max earlier).
 
 And a link lost mid-deploy (``drone_link_loss`` stops the endpoint) fails the deploy
 step with the link's message, recorded in the log (d_a alone over MAVLink).
