@@ -77,6 +77,8 @@ class CalibrateAnchorsParams(StepParams):
     max_uncertainty: an anchor's worst 1-sigma above this fails the step [m] ...
     max_angle: ... unless it is within this angle seen from the body [rad] (a far
         anchor: :func:`~cubix_mission.calibration.estimate_anchors`).
+    refine: from the 4th pose on, fly the rest of the excitation on the anchors the
+        poses so far determine (:meth:`CalibrateAnchorsStep._refine`).
     noise_floor: the least residual spread taken for the uncertainty [m].
     """
 
@@ -92,6 +94,7 @@ class CalibrateAnchorsParams(StepParams):
     max_uncertainty: float
     max_angle: float
     noise_floor: float
+    refine: bool
 
     @classmethod
     def parse(cls, p: Reader, ctx: ParseContext) -> CalibrateAnchorsParams | None:
@@ -121,13 +124,14 @@ class CalibrateAnchorsParams(StepParams):
         max_unc = p.number("max_uncertainty", 0.01, lo=0.0, lo_open=True, hi=1.0, unit="m")
         max_angle = p.number("max_angle_deg", 1.0, lo=0.0, hi=10.0, unit="deg")
         floor = p.number("noise_floor", 2e-4, lo=0.0, lo_open=True, hi=0.1, unit="m")
+        refine = p.boolean("refine", False)
         values = (poses, move_time, settle, average, estimate, max_res, max_unc, max_angle, floor)
         if not all_set(*values) or (p.raw("wires", "all") != "all" and wires is None):
             return None
         return cls(
             tuple(wires) if wires is not None else None, around, tuple(poses), move_time,
             settle, average, max_tension, bool(estimate), max_res, max_unc,
-            float(np.radians(max_angle)), floor,
+            float(np.radians(max_angle)), floor, bool(refine),
         )  # fmt: skip
 
 
@@ -246,7 +250,7 @@ class CalibrateAnchorsStep(Step):
             return StepStatus.RUNNING
         if self._acc:
             self.samples.append(_average(self._acc))
-            if len(self.samples) >= 4 and any(self.sampled[self.leg + 2 :]):
+            if self.params.refine and len(self.samples) >= 4 and any(self.sampled[self.leg + 2 :]):
                 self._refine(ctx)
         self.leg += 1
         if self.leg + 1 < len(self.path):
@@ -285,10 +289,14 @@ class CalibrateAnchorsStep(Step):
         )  # fmt: skip
 
     def _refine(self, ctx: RunContext) -> None:
-        """Between poses: the anchors the poses so far determine, in use for the rest of
-        the excitation (with anchors 10 cm off the later, rotated poses otherwise turn
-        the body past the pose monitor's limit). A fit the checks refuse changes
-        nothing; the final fit starts again from the nominal anchors."""
+        """Between poses (``refine``): the anchors the poses so far determine, in use for
+        the rest of the excitation. With anchors far enough off the later, rotated poses
+        otherwise turn the body past the pose monitor's limit (three_trees, tree anchors
+        10 cm off, the default drum damping, nominal seed 0: 6.2 deg against 5). Off by
+        default: where the excitation flies anyway it does not make the anchors better
+        (frame_8wire 5 cm off, seeds 0-2: worst anchor within 0.8 mm of the same) and
+        lift_off tracked 0-1.3 mm worse. A fit the checks refuse changes nothing; the
+        final fit starts again from the nominal anchors."""
         try:
             cal = self._fit(ctx)
         except CalibrationError:

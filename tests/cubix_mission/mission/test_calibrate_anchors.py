@@ -18,6 +18,7 @@ CALIBRATE = (
     "  - calibrate_anchors: {name: cal, around: {position: [0.0, 0.0, 0.3]}, step: 0.05,\n"
     "                        move_time: 1.0, settle: 0.1, average: 0.1}\n"
 )
+REFINE = CALIBRATE.replace("average: 0.1}", "average: 0.1, refine: true}")
 MOVE = "  - move: {name: up, to: {position: [0.0, 0.0, 0.35]}, duration: 1.0, settle: 0.1}\n"
 
 
@@ -138,7 +139,7 @@ def test_a_refusal_after_fits_were_taken_up_puts_the_nominal_anchors_back(tmp_pa
         setup(backend, ex)
         spy(ex)
 
-    result, ev, _, ex = run(tmp_path, TIE + CALIBRATE, head=FRAME, setup=both, position=FRAME_START)
+    result, ev, _, ex = run(tmp_path, TIE + REFINE, head=FRAME, setup=both, position=FRAME_START)
     assert result.outcome is RunOutcome.FAILED
     assert "residuals above 2.0 mm RMS: w3" in ev.message("cal", "failed")
     assert len(seen) >= 3  # fits taken up, then the nominal anchors put back
@@ -149,7 +150,7 @@ def test_a_refusal_after_fits_were_taken_up_puts_the_nominal_anchors_back(tmp_pa
 
 
 def test_the_anchors_found_so_far_are_used_for_the_rest_of_the_excitation(tmp_path):
-    # after the 4th pose the fit is taken up: the later poses are flown on anchors near
+    # refine: after the 4th pose the fit is taken up: the later poses are flown on anchors near
     # the truth, not on the nominal ones 3-9 cm off
     in_use: list[tuple[float, float]] = []
 
@@ -168,7 +169,7 @@ def test_the_anchors_found_so_far_are_used_for_the_rest_of_the_excitation(tmp_pa
         backend.script(script)
 
     result, ev, _, ex = run(
-        tmp_path, TIE + CALIBRATE + MOVE, head=FRAME, setup=setup, position=FRAME_START
+        tmp_path, TIE + REFINE + MOVE, head=FRAME, setup=setup, position=FRAME_START
     )
     assert result.outcome is RunOutcome.SUCCEEDED, result.message
     t_cal = [t for t, _ in in_use]
