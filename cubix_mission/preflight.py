@@ -53,6 +53,7 @@ __all__ = [
     "PreflightReport",
     "PreflightPlan",
     "check_mission",
+    "check_rest",
     "planned_duration",
 ]
 
@@ -157,6 +158,35 @@ def check_mission(
     report = PreflightReport(mission.name, plan.verdicts)
     advise_plan(mission, report)
     return report
+
+
+def check_rest(
+    mission: Mission,
+    after: StepSpec,
+    anchors: dict[str, np.ndarray],
+    disturbance: Disturbance | None = None,
+    samples: int = 60,
+) -> list[StepVerdict] | None:
+    """The preflight of the top-level steps after ``after`` with some wires' anchors
+    moved to ``anchors`` [m, world] (a calibration's): the plan walks the mission up to
+    ``after`` as :func:`check_mission` does, then takes the new anchors. Returns the
+    failed verdicts (empty: the rest is flyable), or None when ``after`` is not a
+    top-level step (inside a ``parallel`` group the plan's state there is not known)."""
+    from dataclasses import replace
+
+    if not any(s is after for s in mission.steps):
+        return None
+    plan = PreflightPlan(mission, disturbance or Disturbance(), samples)
+    steps = iter(mission.steps)
+    for spec in steps:
+        plan.check(spec)
+        if spec is after:
+            break
+    for name, position in anchors.items():
+        if name in plan.attached:
+            wire = plan.attached[name]
+            plan.attached[name] = replace(wire, anchor_position=np.asarray(position, float))
+    return [v for v in (plan.check(spec) for spec in steps) if not v.ok]
 
 
 def planned_duration(spec: StepSpec) -> float:

@@ -34,6 +34,7 @@ from cubix_mission.mission.steps.checks import (
 )
 from cubix_mission.mission.steps.move import continuing_pose, pose_from_spec
 from cubix_mission.mission.steps.parsing import ParseContext, all_set, pose, pose_of, wire_list
+from cubix_mission.preflight import Disturbance, check_rest
 from cubix_mission.preflight_path import check_path
 from cubix_mission.schemas import topics
 from cubix_mission.spatial import matrix_from_rpy
@@ -347,7 +348,10 @@ class CalibrateAnchorsStep(Step):
             f"{max(w.anchor_sigma_max for w in cal.wires) * 1000:.1f} mm, residual RMS "
             f"{cal.residual_rms * 1000:.2f} mm"
         )
+        failed, text = _check_the_rest(ctx, self.spec, cal, text)
         self._log(ctx, {**message, "status": "calibrated", "message": text, "wires": entries})
+        if failed:
+            return self.fail(text)
         return self.succeed(text)
 
     def _log(self, ctx: RunContext, record: dict) -> None:
@@ -357,6 +361,30 @@ class CalibrateAnchorsStep(Step):
         if getattr(self, "_saved_f_max", None) is not None:
             ctx.set_f_max(self._saved_f_max)
         ctx.taut.update(n for n in getattr(self, "_saved_taut", ()) if n in ctx.attached)
+
+
+def _check_the_rest(ctx: RunContext, spec, cal, text: str) -> tuple[bool, str]:
+    """The rest of the mission was checked on the nominal anchors: check it again on the
+    calibrated ones before anything moves on them. Not flyable for its own loads
+    (gravity, payloads) fails the step; flyable, but without the preflight's margin for
+    its disturbance box, is said and the run goes on (the nominal plan had that margin,
+    the site has not). Returns (failed, the step's message)."""
+    anchors = {w.name: w.anchor for w in cal.wires}
+    failed = check_rest(ctx.mission, spec, anchors)
+    if not failed:
+        return False, text
+    hard = check_rest(ctx.mission, spec, anchors, Disturbance(force=0.0, moment=0.0))
+    v = (hard or failed)[0]
+    more = len(hard or failed) - 1
+    where = f"step {v.index} {v.name} ({v.kind}): {v.problems[0]}" + (
+        f" (and {more} more steps)" if more else ""
+    )
+    if hard:
+        return True, f"{text}; but the rest of the mission is not flyable on them: {where}"
+    return False, (
+        f"{text}; on them the rest of the mission keeps no margin for the preflight's "
+        f"disturbance box (flying on): {where}"
+    )
 
 
 def _average(acc: list[tuple]) -> tuple:
