@@ -164,6 +164,7 @@ class Executor:
                 )
                 outcome = RunOutcome.FAILED
                 message = f"internal error in step {spec.name}: {type(e).__name__}: {e}"
+                self._step_event(spec, "failed", message, 1)  # /mission/step ends it too
                 records.append(
                     {
                         "index": spec.index,

@@ -130,6 +130,11 @@ def test_an_internal_error_still_ends_in_the_safe_state(tmp_path, monkeypatch, c
     assert any(f["kind"] == "safe_stop" for f in faults)
     _, last = reader.read_topic("/cubix/current")[-1]
     assert set(last["modes"]) == {"brake"}
+    # the step's end is on /mission/step too, with the error
+    (_, end), *_ = [
+        (t, m) for t, m in reader.read_topic("/mission/step") if m["status"] == "failed"
+    ]
+    assert end["kind"] == "tension" and "RuntimeError: injected bug" in end["message"]
 
 
 @pytest.mark.slow

@@ -19,6 +19,7 @@ the residuals of the fit take its place, and the wires are judged again after.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,7 +42,13 @@ from cubix_mission.spatial import matrix_from_rpy
 from cubix_mission.trajectory import Pose, Trajectory
 from cubix_mission.yamlio import Reader
 
-__all__ = ["CalibrateAnchorsStep", "default_excitation"]
+__all__ = ["CHECK_HOLD", "CHECK_SAMPLES", "CalibrateAnchorsStep", "default_excitation"]
+
+#: how long the step holds the centre after the fit while the rest of the mission is
+#: checked on the calibrated anchors (in a thread; the step waits for it after) [s]
+CHECK_HOLD = 0.5
+#: samples per spline of that check (the preflight's 60 took 1.4 s for frame_8wire)
+CHECK_SAMPLES = 30
 
 
 def default_excitation(step: float = 0.07, angle: float = np.radians(5.0)) -> tuple:
@@ -161,7 +168,7 @@ class CalibrateAnchorsStep(Step):
     def least_duration(self) -> float:
         p = self.params
         legs = len(p.poses) + 1 + (p.around is not None)
-        return legs * p.move_time + len(p.poses) * (p.settle + p.average)
+        return legs * p.move_time + len(p.poses) * (p.settle + p.average) + CHECK_HOLD
 
     def preflight(self, plan, verdict) -> None:
         """The wires attached, then every spline of the excitation checked on the
@@ -224,6 +231,7 @@ class CalibrateAnchorsStep(Step):
         self._nominal = np.array([ctx.attached[n].anchor_position for n in self.wires])
         self._offsets0 = [float(ctx.length_offsets.get(n, 0.0)) for n in self.wires]
         self.refined = 0
+        self._check: _RestCheck | None = None
         self._begin_leg(ctx)
 
     def _begin_leg(self, ctx: RunContext) -> None:
@@ -245,6 +253,8 @@ class CalibrateAnchorsStep(Step):
     def update(self, ctx: RunContext) -> StepStatus:
         now = ctx.clock.now()
         ctx.set_pose_reference(self.traj.sample(now), self.spec.name, self.traj)
+        if self._check is not None:  # holding at the centre while the rest is checked
+            return StepStatus.RUNNING if now < self._check_until else self._checked(ctx)
         if now >= self.t_sample and self.sampled[self.leg + 1]:
             self._acc.append(self._sample(ctx))
         if now < self.t_done:
@@ -348,7 +358,18 @@ class CalibrateAnchorsStep(Step):
             f"{max(w.anchor_sigma_max for w in cal.wires) * 1000:.1f} mm, residual RMS "
             f"{cal.residual_rms * 1000:.2f} mm"
         )
-        failed, text = _check_the_rest(ctx, self.spec, cal, text)
+        # the rest of the mission is checked on these anchors in a thread while the body
+        # holds the centre: on hardware the control loop must not wait for it
+        self._check = _RestCheck(ctx.mission, self.spec, {w.name: w.anchor for w in cal.wires})
+        self._check_until = ctx.clock.now() + CHECK_HOLD
+        self._result = (message, entries, text)
+        return StepStatus.RUNNING
+
+    def _checked(self, ctx: RunContext) -> StepStatus:
+        """After the hold: the rest of the mission's verdict (:func:`_verdict`)."""
+        message, entries, text = self._result
+        failed, text = _verdict(self._check.result(), text)
+        self._check = None
         self._log(ctx, {**message, "status": "calibrated", "message": text, "wires": entries})
         if failed:
             return self.fail(text)
@@ -363,23 +384,53 @@ class CalibrateAnchorsStep(Step):
         ctx.taut.update(n for n in getattr(self, "_saved_taut", ()) if n in ctx.attached)
 
 
-def _check_the_rest(ctx: RunContext, spec, cal, text: str) -> tuple[bool, str]:
-    """The rest of the mission was checked on the nominal anchors: check it again on the
-    calibrated ones before anything moves on them. Not flyable for its own loads
-    (gravity, payloads) fails the step; flyable, but without the preflight's margin for
-    its disturbance box, is said and the run goes on (the nominal plan had that margin,
-    the site has not). Returns (failed, the step's message)."""
-    anchors = {w.name: w.anchor for w in cal.wires}
-    failed = check_rest(ctx.mission, spec, anchors)
-    if not failed:
+class _RestCheck:
+    """The preflight of the rest of the mission on calibrated anchors, in a thread
+    (:func:`~cubix_mission.preflight.check_rest`, :data:`CHECK_SAMPLES` per spline):
+    first with the preflight's disturbance box, and when that fails, for the steps'
+    own loads alone. :meth:`result` waits for it and re-raises what it raised."""
+
+    def __init__(self, mission, spec, anchors: dict) -> None:
+        self._out: tuple | None = None
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(
+            target=self._run, args=(mission, spec, anchors), name="calibration-check",
+            daemon=True,
+        )  # fmt: skip
+        self._thread.start()
+
+    def _run(self, mission, spec, anchors) -> None:
+        try:
+            boxed = check_rest(mission, spec, anchors, samples=CHECK_SAMPLES) or []
+            bare = Disturbance(force=0.0, moment=0.0)
+            loads = check_rest(mission, spec, anchors, bare, CHECK_SAMPLES) if boxed else []
+            self._out = (boxed, loads or [])
+        except BaseException as exc:  # handed to the step's thread by result()
+            self._error = exc
+
+    def result(self) -> tuple[list, list]:
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._out
+
+
+def _verdict(checks: tuple[list, list], text: str) -> tuple[bool, str]:
+    """The rest of the mission was checked on the nominal anchors; ``checks`` are its
+    failed verdicts on the calibrated ones, with the disturbance box and for the steps'
+    own loads (gravity, payloads) alone. Not flyable for its own loads fails the step;
+    flyable, but without the preflight's margin for the box, is said and the run goes
+    on (the nominal plan had that margin, the site has not). Returns (failed, the
+    step's message)."""
+    boxed, loads = checks
+    if not boxed:
         return False, text
-    hard = check_rest(ctx.mission, spec, anchors, Disturbance(force=0.0, moment=0.0))
-    v = (hard or failed)[0]
-    more = len(hard or failed) - 1
+    v = (loads or boxed)[0]
+    more = len(loads or boxed) - 1
     where = f"step {v.index} {v.name} ({v.kind}): {v.problems[0]}" + (
         f" (and {more} more steps)" if more else ""
     )
-    if hard:
+    if loads:
         return True, f"{text}; but the rest of the mission is not flyable on them: {where}"
     return False, (
         f"{text}; on them the rest of the mission keeps no margin for the preflight's "

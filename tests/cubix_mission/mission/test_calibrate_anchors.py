@@ -262,3 +262,31 @@ def test_a_rest_without_margin_for_the_disturbance_box_is_said_and_flown(tmp_pat
     message = ev.message("cal", "succeeded")
     assert "keeps no margin for the preflight's disturbance box (flying on): step 2 high" in message
     assert ("succeeded", 1) in ev.of("high")
+
+
+def test_the_rest_is_checked_while_the_body_holds_and_its_errors_reach_the_step(
+    tmp_path, monkeypatch
+):
+    # the check runs in a thread while the control loop holds the centre for
+    # CHECK_HOLD; what it raises is raised in the step (the run stops safely)
+    import threading
+
+    from cubix_mission.mission.steps import calibrate_anchors as module
+
+    def check_rest(*args, **kwargs):
+        assert threading.current_thread() is not threading.main_thread()
+        raise RuntimeError("the check broke")
+
+    monkeypatch.setattr(module, "check_rest", check_rest)
+    result, ev, _, ex = run(
+        tmp_path, TIE + CALIBRATE, head=FRAME, setup=offset_anchors(OFFSETS),
+        position=FRAME_START,
+    )  # fmt: skip
+    assert result.outcome is not RunOutcome.SUCCEEDED
+    assert "the check broke" in result.message
+    (t0,) = [e[4] for e in ev.events if e[0] == "cal" and e[1] == "started"]
+    t1 = max(e[4] for e in ev.events if e[0] == "cal")
+    # 15 legs (to the centre, 13 poses, back) of 1 s and a 0.1 s settle each, and
+    # 0.1 s averaging at each of the 13 poses
+    flown = 15 * (1.0 + 0.1) + 13 * 0.1
+    assert t1 - t0 == pytest.approx(flown + module.CHECK_HOLD, abs=0.05), (t0, t1)
