@@ -5,13 +5,17 @@ Each run's CPU time is the worker's process time (the row's ``cpu_time``); the s
 wall time is measured with embedded Ray on 2 workers and includes Ray's start-up.
 The log strategies of ``--keep-logs failed`` (:data:`cubix_mission.sweep.worker.
 LOG_STRATEGIES`) are timed in-process on the same runs: ``rerun`` (no log; a failed
-run again with its log) against ``delete`` (every run logged; the successes' deleted).
+run again with its log), ``delete`` (every run logged; the successes' deleted) and
+``auto`` (the default: each worker picks the cheaper of the two from its runs' costs
+and failures), once on the benchmark's sweep, where most runs fail, and once on the
+ideal plant, where none does.
 """
 
 from __future__ import annotations
 
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from cubix_mission.sweep.campaign import run_sweep
@@ -66,19 +70,24 @@ def run(quick: bool = False) -> list[dict]:
                 "(start-up included); 1000 runs at the same CPU per run on 2 free cores",
             }
         )
-        costs = {}
-        for strategy in ("rerun", "delete"):
-            out = Path(tmp) / strategy
-            run_sweep(_spec(runs, "failed"), out, workers=1, progress=False, strategy=strategy)
-            costs[strategy] = _cpu(out)[0]
-        rows.append(
-            {
-                "name": "sweep_keep_failed_logs_rerun_vs_delete",
-                "value": costs["rerun"] / costs["delete"],
-                "unit": "CPU ratio",
-                "goal": "< 1: rerun (the default) is cheaper",
-                "note": f"rerun {costs['rerun']:.1f} CPU s, delete {costs['delete']:.1f} CPU s "
-                f"({ok}/{n} runs succeeded; rerun pays a second run per failure only)",
-            }
-        )
+        for case, reality in (("most_fail", "nominal"), ("none_fail", "ideal")):
+            costs = {}
+            for strategy in ("auto", "rerun", "delete"):
+                out = Path(tmp) / f"{case}-{strategy}"
+                spec = replace(_spec(runs, "failed"), reality=reality)
+                run_sweep(spec, out, workers=1, progress=False, strategy=strategy)
+                costs[strategy] = _cpu(out)[0]
+                ok = _cpu(out)[2]
+            best = min(costs["rerun"], costs["delete"])
+            rows.append(
+                {
+                    "name": f"sweep_keep_failed_logs_auto_{case}",
+                    "value": costs["auto"] / best,
+                    "unit": "CPU ratio to the cheaper fixed strategy",
+                    "goal": "<= 1.1",
+                    "note": f"auto {costs['auto']:.1f}, rerun {costs['rerun']:.1f}, delete "
+                    f"{costs['delete']:.1f} CPU s ({ok}/{runs} runs succeeded, {reality} "
+                    "plant)",
+                }
+            )
     return rows

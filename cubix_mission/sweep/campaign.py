@@ -36,7 +36,7 @@ def run_sweep(
     address: str | None = None,
     progress: bool = True,
     csv: bool = False,
-    strategy: str = "rerun",
+    strategy: str = "auto",
     stream=None,
 ) -> SweepOutcome:
     """Run the runs of ``spec`` that ``out_dir`` has no row for (all, for a new sweep).

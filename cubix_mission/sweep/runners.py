@@ -39,7 +39,7 @@ def run_in_process(
     out_dir: Path,
     indices: Iterable[int],
     on_row: Callable[[dict], None],
-    strategy: str = "rerun",
+    strategy: str = "auto",
 ) -> None:
     """Run each index here, one after the other."""
     for index in indices:
@@ -77,7 +77,7 @@ def run_on_ray(
     on_row: Callable[[dict], None],
     workers: int | None = None,
     address: str | None = None,
-    strategy: str = "rerun",
+    strategy: str = "auto",
 ) -> None:
     """Run the indices as Ray tasks (see the module doc); rows reach ``on_row`` in the
     order they finish."""

@@ -1,11 +1,18 @@
 """One run of a sweep: draw, build, simulate, measure; the same in this process or in
 a Ray worker, so a row depends only on the sweep's settings and the run's index.
 
-Logs (``--keep-logs failed``, the default): a run goes without a log, and a run
-that did not succeed is run again with its log (the simulation is deterministic:
-the same seed gives the same run; the row says whether the logged run ended the
-same way). benchmarks/bench_sweep.py measures this against logging every run and
-deleting the successes' logs (``LOG_STRATEGIES``).
+Logs (``--keep-logs failed``, the default), by one of :data:`LOG_STRATEGIES`:
+
+- ``rerun``: a run goes without a log, and a run that did not succeed is run again
+  with its log (the simulation is deterministic: the same seed gives the same run;
+  the row says whether the logged run ended the same way);
+- ``delete``: every run is logged and the successes' logs are deleted;
+- ``auto`` (the default): each worker process measures what a run costs it with and
+  without a log and how many of its runs fail, and takes the cheaper of the two for
+  the next run (:class:`LogCosts`). A log costs about as much again as the run
+  (outdoor_trees), so rerunning is cheaper while fewer than about half the runs fail.
+
+benchmarks/bench_sweep.py measures the three.
 """
 
 from __future__ import annotations
@@ -22,11 +29,48 @@ import numpy as np
 from cubix_mission.errors import CubixError, MissionError, SafetyStop, SolverError
 from cubix_mission.sweep.spec import RunPlan, SweepSpec
 
-__all__ = ["run_one", "LOG_STRATEGIES", "log_name", "EXIT_OF"]
+__all__ = ["run_one", "LOG_STRATEGIES", "LogCosts", "log_name", "EXIT_OF"]
 
-LOG_STRATEGIES = ("rerun", "delete")
+LOG_STRATEGIES = ("auto", "rerun", "delete")
 #: outcome -> exit code, as ``cubix-mission run`` would end (invalid: bad input)
 EXIT_OF = {"succeeded": 0, "failed": 1, "error": 1, "invalid": 2, "stopped": 130}
+
+
+class LogCosts:
+    """What runs have cost this process (CPU seconds, without and with a log) and how
+    many failed; :meth:`choose` picks the strategy with the lower expected cost per
+    run: ``rerun`` costs ``bare + f * logged``, ``delete`` costs ``logged``, ``f`` the
+    share of failures (a prior of one failure in two runs until there are runs)."""
+
+    def __init__(self) -> None:
+        self.bare = [0.0, 0]  # CPU seconds, runs
+        self.logged = [0.0, 0]
+        self.failed, self.runs = 1.0, 2.0
+
+    def add(self, cpu: float, logged: bool) -> None:
+        cost = self.logged if logged else self.bare
+        cost[0] += cpu
+        cost[1] += 1
+
+    def outcome(self, failed: bool) -> None:
+        self.failed += float(failed)
+        self.runs += 1.0
+
+    def choose(self) -> str:
+        if not (self.bare[1] and self.logged[1]):
+            return "rerun"  # it measures both: a bare run, and a logged one per failure
+        bare, logged = self.bare[0] / self.bare[1], self.logged[0] / self.logged[1]
+        share = self.failed / self.runs
+        return "delete" if logged < bare + share * logged else "rerun"
+
+
+#: this process's costs per sweep (its mission text, seed and variations), for ``auto``
+_COSTS: dict[int, LogCosts] = {}
+
+
+def _costs(spec: SweepSpec) -> LogCosts:
+    key = hash((spec.mission_text, spec.seed, tuple(spec.vary), spec.reality))
+    return _COSTS.setdefault(key, LogCosts())
 
 
 def log_name(index: int, seed: int) -> str:
@@ -162,8 +206,10 @@ def _error_row(outcome: str, message: str) -> dict[str, Any]:
     }
 
 
-def run_one(spec: SweepSpec, index: int, out_dir: Path, strategy: str = "rerun") -> dict:
+def run_one(spec: SweepSpec, index: int, out_dir: Path, strategy: str = "auto") -> dict:
     """Run ``index`` of ``spec`` and return its table row (logs under ``out_dir``)."""
+    if strategy not in LOG_STRATEGIES:
+        raise ValueError(f"log strategy {strategy!r}: choose {', '.join(LOG_STRATEGIES)}")
     wall0, cpu0 = time.perf_counter(), time.process_time()
     plan = spec.plan(index)
     row: dict[str, Any] = {"index": index, "seed": plan.seed, **plan.values}
@@ -172,13 +218,23 @@ def run_one(spec: SweepSpec, index: int, out_dir: Path, strategy: str = "rerun")
     try:
         mission = replace(spec.mission(plan.values), seed=plan.seed)
         reality = _reality(spec, mission, plan)
+        costs = _costs(spec)
+        if strategy == "auto":
+            strategy = costs.choose() if spec.keep_logs == "failed" else "rerun"
         logged = spec.keep_logs == "all" or (spec.keep_logs == "failed" and strategy == "delete")
+        c0 = time.process_time()
         run = _simulate(spec, mission, reality, plan, log_path if logged else None)
+        costs.add(time.process_time() - c0, logged)
         row |= _outcome(run["result"]) | run["metrics"] | run["plant"]
+        costs.outcome(row["outcome"] != "succeeded")
         kept = logged
         if spec.keep_logs == "failed" and row["outcome"] != "succeeded":
-            if strategy == "rerun":
+            if logged:  # the log is of this very run
+                row["log_matches"] = True
+            elif strategy == "rerun":
+                c0 = time.process_time()
                 again = _outcome(_simulate(spec, mission, reality, plan, log_path)["result"])
+                costs.add(time.process_time() - c0, True)
                 row["log_matches"] = all(again[k] == row[k] for k in ("outcome", "message"))
                 kept = True
         elif spec.keep_logs == "failed":
