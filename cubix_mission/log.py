@@ -30,7 +30,7 @@ import os
 import re
 import threading
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Iterable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -230,6 +230,7 @@ class RunLogger:
             self._stream.close()
             raise LogError(f"cannot write log {self.path}: {self._sink.error or e}") from e
         self._channels: dict[str, Channel] = {}
+        self._logs: dict[str, Callable[[bytes, int, None], None]] = {}
         self._definitions: dict[str, TopicDefinition] = {}
         self._flush_at_once: set[str] = set()
         self._flush_t = 0.0
@@ -301,24 +302,52 @@ class RunLogger:
                 raise LogError(f"log {self.path} is not open (use open() or a with block)")
             if self._sink.error is not None:
                 raise LogError(f"cannot write log {self.path}: {self._sink.error}")
-            channel = self._channels.get(topic)
-            if channel is None:
-                channel = self._register(topic)
+            log = self._logs.get(topic) or self._register(topic)
             if self.validate:
                 self._check(topic, t, data)
-            channel.log(data, log_time=ns)
-            now = time.monotonic()
-            if (
-                t - self._flush_t >= self.flush_period
-                or now - self._flush_wall >= self.flush_period
-                or topic in self._flush_at_once
-            ):
-                self._flush_t, self._flush_wall = t, now
-                self._flush_writer()
-                job = self._fsync_job
-                if now - self._fsync_wall >= self.flush_period and (job is None or job.done()):
-                    self._fsync_wall = now  # in the background: write never waits for the disk
-                    self._fsync_job = self._fsyncer.submit(os.fsync, self._stream.fileno())
+            log(data, ns, None)
+            self._apply_flush_policy(t, topic in self._flush_at_once)
+
+    def write_many(self, t: float, messages: Iterable[tuple[str, Mapping[str, Any]]]) -> None:
+        """Log several messages at run time ``t`` [s], in order: the same file content as
+        one :meth:`write` each, with one lock, one clock reading and one check of the flush
+        policy for all of them (the telemetry's control topics, 100 times a second).
+
+        Raises:
+            LogError: as :meth:`write` (the messages before the bad one are written).
+        """
+        ns = log_time_ns(t)
+        with self._lock:
+            if self._writer is None:
+                raise LogError(f"log {self.path} is not open (use open() or a with block)")
+            if self._sink.error is not None:
+                raise LogError(f"cannot write log {self.path}: {self._sink.error}")
+            logs, at_once = self._logs, False
+            for topic, message in messages:
+                data = encode_message(message)
+                log = logs.get(topic) or self._register(topic)
+                if self.validate:
+                    self._check(topic, t, data)
+                log(data, ns, None)
+                at_once = at_once or topic in self._flush_at_once
+            self._apply_flush_policy(t, at_once)
+
+    def _apply_flush_policy(self, t: float, at_once: bool) -> None:
+        """Close the open chunk when it holds ``flush_period`` of run or wall time, or
+        ``at_once``; start a background fsync at most once per ``flush_period`` of wall
+        time (called with the lock held, after a write)."""
+        now = time.monotonic()
+        if (
+            t - self._flush_t >= self.flush_period
+            or now - self._flush_wall >= self.flush_period
+            or at_once
+        ):
+            self._flush_t, self._flush_wall = t, now
+            self._flush_writer()
+            job = self._fsync_job
+            if now - self._fsync_wall >= self.flush_period and (job is None or job.done()):
+                self._fsync_wall = now  # in the background: write never waits for the disk
+                self._fsync_job = self._fsyncer.submit(os.fsync, self._stream.fileno())
 
     def flush(self) -> None:
         """Hand everything written so far to the file and sync it."""
@@ -339,7 +368,8 @@ class RunLogger:
         self._flush_writer()
         os.fsync(self._stream.fileno())
 
-    def _register(self, topic: str) -> int:
+    def _register(self, topic: str) -> Callable[[bytes, int, None], None]:
+        """Create the channel of ``topic``; returns its ``log(data, log_time, sink_id)``."""
         definition = self._extra.get(topic) or topic_definition(topic)
         if definition is None:
             raise LogError(
@@ -350,10 +380,13 @@ class RunLogger:
         schema = Schema(name=definition.schema_name, encoding="jsonschema", data=data)
         channel = Channel(topic, schema=schema, message_encoding="json", context=self._context)
         self._channels[topic] = channel
+        # the Rust channel's log, without the Python wrapper's per-call type checks
+        # (``Channel.log`` of bytes calls exactly this: same record, same log time)
+        self._logs[topic] = channel.base.log
         if definition.flush_at_once:
             self._flush_at_once.add(topic)
         self._definitions[topic] = definition
-        return channel
+        return self._logs[topic]
 
     def _check(self, topic: str, t: float, data: bytes) -> None:
         definition = self._definitions[topic]
