@@ -98,10 +98,14 @@ def timestamp(t: float) -> dict[str, int]:
 
 
 def _vec3(v: Sequence[float]) -> dict[str, float]:
+    if type(v) is np.ndarray:
+        v = v.tolist()  # the same floats, without indexing the array
     return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
 
 
 def _quat(q: Sequence[float]) -> dict[str, float]:
+    if type(q) is np.ndarray:
+        q = q.tolist()
     return {"x": float(q[0]), "y": float(q[1]), "z": float(q[2]), "w": float(q[3])}
 
 
@@ -269,6 +273,7 @@ def scene_update(
     payload_poses: Mapping[str, np.ndarray],
     drones: Iterable[DroneView | tuple] = (),
     include_static: bool = True,
+    body_quat_xyzw: Sequence[float] | None = None,
 ) -> dict:
     """``foxglove.SceneUpdate`` of the robot, its wires, payloads and drones (and the
     environment unless ``include_static`` is False).
@@ -283,31 +288,29 @@ def scene_update(
         payload_poses: payload name -> 4x4 ``transform_payload_to_world``.
         drones: :class:`DroneView` tuples.
         include_static: also draw :func:`static_scene`'s entities.
+        body_quat_xyzw: ``quat_xyzw_from_matrix`` of the body rotation when the caller
+            has it already (the telemetry shares it with ``/tf``).
 
     Raises:
         LogError: a payload name not in the environment.
+
+    Built at the scene rate for every run (10 Hz): each primitive is written out as a
+    dict literal on Python floats, in the key order of the helpers above (the same JSON
+    bytes as building it from them, ``tests/cubix_mission/test_scene_bytes.py``).
     """
     T = np.asarray(transform_body_to_world, dtype=float)
-    quat = quat_xyzw_from_matrix(T[:3, :3])
+    quat = quat_xyzw_from_matrix(T[:3, :3]) if body_quat_xyzw is None else body_quat_xyzw
+    sec, nsec = divmod(log_time_ns(t), 1_000_000_000)
     body = _cube(T[:3, 3], (robot.size,) * 3, _BODY, quat)
     entities = [_entity(t, "cubix/body", cubes=[body])]
+    f_min = robot.f_min
     for wire in wires:
-        w = WireView(*wire)
-        exit_, anchor = np.asarray(w.exit_in_world, float), np.asarray(w.anchor_in_world, float)
-        color = tension_color(w.tension, robot.f_min, w.f_max) if w.attached else _SLACK
-        label = f"{w.name} {w.tension:.0f} N"
-        entities.append(
-            _entity(
-                t,
-                f"wire/{w.name}",
-                metadata={"tension_N": f"{w.tension:.2f}", "attached": str(bool(w.attached))},
-                lines=[_lines((exit_, anchor), color, 0.008)],
-                spheres=[_sphere(anchor, 0.04, _ANCHOR)],
-                texts=[_text(0.5 * (exit_ + anchor), label, color)],
-            )
-        )
-    sizes = {p.name: p.size for p in environment.payloads}
+        w = wire if type(wire) is WireView else WireView(*wire)
+        entities.append(_wire_entity(sec, nsec, w, f_min))
+    sizes = None
     for name, pose in payload_poses.items():
+        if sizes is None:
+            sizes = {p.name: p.size for p in environment.payloads}
         if name not in sizes:
             raise LogError(
                 f"payload {name!r} is not in the environment (payloads: {', '.join(sizes)})"
@@ -333,10 +336,84 @@ def scene_update(
     return {"deletions": [], "entities": entities}
 
 
+def _xyz_floats(v: Sequence[float]) -> tuple[float, float, float]:
+    if type(v) is np.ndarray:
+        v = v.tolist()
+    return float(v[0]), float(v[1]), float(v[2])
+
+
+def _wire_entity(sec: int, nsec: int, w: WireView, f_min: float) -> dict:
+    """A wire's entity: the line exit -> anchor, a sphere at the anchor, the tension as
+    text (what ``_entity``, ``_lines``, ``_sphere`` and ``_text`` make of it)."""
+    ex, ey, ez = _xyz_floats(w.exit_in_world)
+    ax, ay, az = _xyz_floats(w.anchor_in_world)
+    tension = w.tension
+    if w.attached:
+        r, g, b, a = tension_color(tension, f_min, w.f_max)
+        r, g, b, a = float(r), float(g), float(b), float(a)
+    else:
+        r, g, b, a = _SLACK
+    return {
+        "timestamp": {"sec": sec, "nsec": nsec},
+        "frame_id": "world",
+        "id": f"wire/{w.name}",
+        "lifetime": {"sec": 0, "nsec": 0},
+        "frame_locked": False,
+        "metadata": [
+            {"key": "tension_N", "value": f"{tension:.2f}"},
+            {"key": "attached", "value": str(bool(w.attached))},
+        ],
+        "arrows": [],
+        "cubes": [],
+        "spheres": [
+            {
+                "pose": {
+                    "position": {"x": ax, "y": ay, "z": az},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+                "size": {"x": 0.04, "y": 0.04, "z": 0.04},
+                "color": {"r": 0.95, "g": 0.75, "b": 0.1, "a": 1.0},  # _ANCHOR
+            }
+        ],
+        "cylinders": [],
+        "lines": [
+            {
+                "type": LINE_LIST,
+                "pose": {
+                    "position": {"x": 0.0, "y": 0.0, "z": 0.0},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+                "thickness": 0.008,
+                "scale_invariant": False,
+                "points": [{"x": ex, "y": ey, "z": ez}, {"x": ax, "y": ay, "z": az}],
+                "color": {"r": r, "g": g, "b": b, "a": a},
+                "colors": [],
+                "indices": [],
+            }
+        ],
+        "triangles": [],
+        "texts": [
+            {
+                "pose": {
+                    "position": {"x": 0.5 * (ex + ax), "y": 0.5 * (ey + ay), "z": 0.5 * (ez + az)},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+                "billboard": True,
+                "font_size": 14.0,
+                "scale_invariant": True,
+                "color": {"r": r, "g": g, "b": b, "a": a},
+                "text": f"{w.name} {tension:.0f} N",
+            }
+        ],
+        "models": [],
+    }
+
+
 def frame_transforms(
     t: float,
     transform_body_to_world: np.ndarray,
     others: Mapping[str, np.ndarray] | None = None,
+    body_quat_xyzw: Sequence[float] | None = None,
 ) -> dict:
     """``foxglove.FrameTransforms``: frame ``body`` (and ``others``) as children of ``world``.
 
@@ -347,19 +424,24 @@ def frame_transforms(
         t: run time [s].
         transform_body_to_world: 4x4 body pose.
         others: more child frames of ``world``: name -> 4x4 ``transform_<name>_to_world``.
+        body_quat_xyzw: ``quat_xyzw_from_matrix`` of the body rotation, when known.
     """
     frames = {"body": transform_body_to_world, **(others or {})}
-    stamp = timestamp(t)
+    sec, nsec = divmod(log_time_ns(t), 1_000_000_000)
     transforms = []
     for child, T in frames.items():
         T = np.asarray(T, dtype=float)
+        if child == "body" and body_quat_xyzw is not None:
+            q = body_quat_xyzw
+        else:
+            q = quat_xyzw_from_matrix(T[:3, :3])
         transforms.append(
             {
-                "timestamp": stamp,
+                "timestamp": {"sec": sec, "nsec": nsec},
                 "parent_frame_id": "world",
                 "child_frame_id": child,
                 "translation": _vec3(T[:3, 3]),
-                "rotation": _quat(quat_xyzw_from_matrix(T[:3, :3])),
+                "rotation": _quat(q),
             }
         )
     return {"transforms": transforms}

@@ -46,15 +46,11 @@ def _l(x: Any) -> list:
     return np.asarray(x, dtype=float).tolist()
 
 
-def _xyz(v) -> dict:
-    return {"x": float(v[0]), "y": float(v[1]), "z": float(v[2])}
-
-
 def truth_message(raw: dict) -> dict:
     """The simulator's truth dict in the ``/sim/truth`` schema (an unattached wire's
     anchor is reported at its exit point)."""
     exits = raw["exit_points_in_world"]  # lists of Python floats (``truth()``)
-    exit_points = [{"x": e[0], "y": e[1], "z": e[2]} for e in exits]
+    exit_points = [{"x": x, "y": y, "z": z} for x, y, z in exits]
     return {
         "t": raw["t"],
         "position": raw["position_in_world"],
@@ -64,7 +60,7 @@ def truth_message(raw: dict) -> dict:
         "tensions": raw["tensions"],
         "unstretched_lengths": raw["unstretched_lengths"],
         "anchors": [
-            _xyz(a) if a is not None else e
+            e if a is None else {"x": float(a[0]), "y": float(a[1]), "z": float(a[2])}
             for a, e in zip(raw["anchors_in_world"], exit_points, strict=True)
         ],
         "exit_points": exit_points,
@@ -113,6 +109,14 @@ class Telemetry:
         self._layout_key: tuple | None = None
         self._lists: tuple[list, list, list] = ([], [], [])
         self._winches: list[int] = []
+        self._all_winches: tuple[int, ...] = ()
+        self._modes: dict[tuple, list[str]] = {}  # winch modes -> their names in the log
+        # one RunLogger.write_many per tick for the control topics (the same file content
+        # as a write each); another logger (the live view's, a test's) gets a write each
+        many = getattr(type(logger), "write_many", None)
+        if many is not None and type(logger).write is not RunLogger.write:
+            many = None
+        self._write_many = (lambda t, items: many(logger, t, items)) if many else self._write_each
 
     @classmethod
     def of_world(cls, logger: RunLogger, mission: Mission, world: Any) -> Telemetry:
@@ -189,12 +193,18 @@ class Telemetry:
             w(topics.SCENE_STATIC, t, static_scene(t, self.mission.environment))
             self._static_written = True
         if self._state.due(t) or force:
-            self._control(ctx, cmd, t)
+            batch = self._control(ctx, cmd, t)
             if self.truth is not None:
                 self.last_truth = truth_message(self.truth())
-                w(topics.TRUTH, t, self.last_truth)
+                batch.append((topics.TRUTH, self.last_truth))
+            self._write_many(t, batch)
         if self._scene.due(t):
             self._draw(ctx, t)
+
+    def _write_each(self, t: float, items: list[tuple[str, dict]]) -> None:
+        w = self.logger.write
+        for topic, message in items:
+            w(topic, t, message)
 
     def _layout_lists(self, ctx: RunContext) -> tuple[list, list, list]:
         """The wire names and the bound lists of ``/cubix/tension``, built once per layout
@@ -206,122 +216,133 @@ class Telemetry:
             self._lists = (list(ctx.layout.names), [ctx.f_min] * n, [ctx.f_max] * n)
         return self._lists
 
-    def _control(self, ctx: RunContext, cmd: WinchCommand, t: float) -> None:
+    def _mode_names(self, modes: Any) -> list[str]:
+        """The log's names of the winch modes (a handful of distinct commands per run)."""
+        key = (modes.dtype.char, modes.tobytes()) if type(modes) is np.ndarray else None
+        names = self._modes.get(key) if key is not None else None
+        if names is None:
+            names = _MODE_ARRAY[np.asarray(modes, dtype=np.int64)].tolist()
+            if key is not None and len(self._modes) < 64:
+                self._modes[key] = names
+        return names
+
+    def _control(self, ctx: RunContext, cmd: WinchCommand, t: float) -> list[tuple[str, dict]]:
+        """The control topics' messages at ``t``, in the order they are logged."""
         # numpy arrays go to the encoder as they are (orjson writes float64 arrays
         # directly, NaN as null like Python floats): no per-field list conversion
-        w = self.logger.write
         s = ctx.state
-        w(
-            topics.STATE,
-            t,
-            {
-                "t": t,
-                "position": s.position_in_world,
-                "quat_xyzw": s.quat_xyzw,
-                "rpy": rpy_from_matrix(s.rotation),
-                "linear_velocity": s.linear_velocity_in_world,
-                "angular_velocity": s.angular_velocity_in_world,
-                "wire_lengths": s.wire_lengths,
-                "wire_speeds": s.wire_speeds,
-                "odometry_ok": bool(s.odometry_ok),
-                "winch_currents": s.winch_currents,
-                "odometry_age": float(s.odometry_age),
-            },
-        )
         n_winches = len(cmd.currents)
         if len(self._winches) != n_winches:
             self._winches = list(range(n_winches))
-        w(
-            topics.CURRENT,
-            t,
-            {
-                "t": t,
-                "winches": self._winches,
-                "current": cmd.currents,
-                "clamped": self._clamped(ctx, cmd),
-                "modes": _MODE_ARRAY[np.asarray(cmd.modes, dtype=np.int64)].tolist(),
-                "control_step_us": float(ctx.last_control_us),
-            },
-        )
+            self._all_winches = tuple(self._winches)
+        batch = [
+            (
+                topics.STATE,
+                {
+                    "t": t,
+                    "position": s.position_in_world,
+                    "quat_xyzw": s.quat_xyzw,
+                    "rpy": rpy_from_matrix(s.rotation),
+                    "linear_velocity": s.linear_velocity_in_world,
+                    "angular_velocity": s.angular_velocity_in_world,
+                    "wire_lengths": s.wire_lengths,
+                    "wire_speeds": s.wire_speeds,
+                    "odometry_ok": bool(s.odometry_ok),
+                    "winch_currents": s.winch_currents,
+                    "odometry_age": float(s.odometry_age),
+                },
+            ),
+            (
+                topics.CURRENT,
+                {
+                    "t": t,
+                    "winches": self._winches,
+                    "current": cmd.currents,
+                    "clamped": self._clamped(ctx, cmd),
+                    "modes": self._mode_names(cmd.modes),
+                    "control_step_us": float(ctx.last_control_us),
+                },
+            ),
+        ]
         out = cmd.control
         if out is None:
-            return
+            return batch
         names, f_min, f_max = self._layout_lists(ctx)
         if ctx.mode is ControlMode.POSE and ctx.reference is not None:
             ref = ctx.reference
-            w(
-                topics.REFERENCE,
-                t,
-                {
-                    "t": t,
-                    "position": ref.position,
-                    "rpy": rpy_from_matrix(ref.rotation),
-                    "quat_xyzw": quat_xyzw_from_matrix(ref.rotation),
-                    "linear_velocity": ref.linear_velocity,
-                    "angular_velocity": ref.angular_velocity,
-                    "linear_acceleration": ref.linear_acceleration,
-                    "angular_acceleration": ref.angular_acceleration,
-                    "step": ctx.reference_step,
-                },
-            )
+            rotation = ref.rotation
+            reference = {
+                "t": t,
+                "position": ref.position,
+                "rpy": rpy_from_matrix(rotation),
+                "quat_xyzw": quat_xyzw_from_matrix(rotation),
+                "linear_velocity": ref.linear_velocity,
+                "angular_velocity": ref.angular_velocity,
+                "linear_acceleration": ref.linear_acceleration,
+                "angular_acceleration": ref.angular_acceleration,
+                "step": ctx.reference_step,
+            }
+            batch.append((topics.REFERENCE, reference))
             sol = out.tension
-            if sol is not None:
-                w(
-                    topics.WRENCH,
-                    t,
-                    {
-                        "t": t,
-                        "feedback": out.feedback,
-                        "gravity": out.gravity,
-                        "reference": out.reference,
-                        "achieved": sol.achieved,
-                        "residual": sol.residual,
-                    },
-                )
-                f = sol.tensions
-                w(
-                    topics.TENSION,
-                    t,
-                    {
-                        "t": t,
-                        "wires": names,
-                        "reference": f,
-                        "final": out.tension_final,
-                        "min": f_min,
-                        "max": f_max,
-                        "saturated_low": sol.saturated_low,
-                        "saturated_high": sol.saturated_high,
-                        "status": sol.status.value,
-                        "solve_time_us": sol.solve_time * 1e6,
-                        "capacity_indicator": tension_headroom(f, ctx.f_min, ctx.f_max),
-                    },
-                )
+            if sol is None:
+                return batch
+            wrench = {
+                "t": t,
+                "feedback": out.feedback,
+                "gravity": out.gravity,
+                "reference": out.reference,
+                "achieved": sol.achieved,
+                "residual": sol.residual,
+            }
+            f = sol.tensions
+            tension = {
+                "t": t,
+                "wires": names,
+                "reference": f,
+                "final": out.tension_final,
+                "min": f_min,
+                "max": f_max,
+                "saturated_low": sol.saturated_low,
+                "saturated_high": sol.saturated_high,
+                "status": sol.status.value,
+                "solve_time_us": sol.solve_time * 1e6,
+                "capacity_indicator": tension_headroom(f, ctx.f_min, ctx.f_max),
+            }
+            batch += ((topics.WRENCH, wrench), (topics.TENSION, tension))
         elif out.tension_reference is not None:
             f = np.asarray(out.tension_reference, dtype=float)
-            w(
-                topics.TENSION,
-                t,
-                {
-                    "t": t,
-                    "wires": names,
-                    "reference": f,
-                    "final": out.tension_final,
-                    "min": f_min,
-                    "max": f_max,
-                    "saturated_low": f <= ctx.f_min + 1e-9,
-                    "saturated_high": f >= ctx.f_max - 1e-9,
-                    "status": "direct",
-                    "solve_time_us": 0.0,
-                },
-            )
+            tension = {
+                "t": t,
+                "wires": names,
+                "reference": f,
+                "final": out.tension_final,
+                "min": f_min,
+                "max": f_max,
+                "saturated_low": f <= ctx.f_min + 1e-9,
+                "saturated_high": f >= ctx.f_max - 1e-9,
+                "status": "direct",
+                "solve_time_us": 0.0,
+            }
+            batch.append((topics.TENSION, tension))
+        return batch
 
-    @staticmethod
-    def _clamped(ctx: RunContext, cmd: WinchCommand) -> list[bool]:
-        flags = [False] * len(cmd.currents)
+    def _clamped(self, ctx: RunContext, cmd: WinchCommand) -> list[bool]:
+        """Per winch, whether the controller clamped its current (False off the layout)."""
+        n = len(cmd.currents)
         out = cmd.control
-        if out is not None and out.clamped is not None:
-            for k, winch in enumerate(ctx.layout.winches):
-                flags[winch] = bool(out.clamped[k])
+        if out is None or out.clamped is None:
+            return [False] * n
+        clamped = out.clamped
+        winches = ctx.layout.winches
+        if type(clamped) is np.ndarray and clamped.dtype == np.bool_:
+            values = clamped.tolist()  # Python bools
+            if len(values) == n and winches == self._all_winches:
+                return values  # the layout holds every winch, in order
+        else:
+            values = clamped
+        flags = [False] * n
+        for winch, v in zip(winches, values, strict=False):
+            flags[winch] = bool(v)
         return flags
 
     @staticmethod
@@ -377,45 +398,41 @@ class Telemetry:
         else:
             T = ctx.state.transform_body_to_world
             tensions = [0.0] * robot.num_winches
-        exits = robot.exit_points_in_body @ T[:3, :3].T + T[:3, 3]
+        exits = (robot.exit_points_in_body @ T[:3, :3].T + T[:3, 3]).tolist()
         wires = []
-        carried = {c["winch"]: c for c in (truth or {}).get("wraps", [])}
+        carried = {c["winch"]: c for c in truth.get("wraps", ())} if truth is not None else {}
+        f_max, attached_wires = ctx.f_max, ctx.attached
         for spec in ctx.mission.wires:
-            attached = spec.name in ctx.attached
-            anchor = ctx.attached[spec.name].anchor_position if attached else exits[spec.winch]
-            wrap = carried.get(spec.winch)
-            if wrap is not None and wrap["state"] == "carried":
-                wires += self._carried_wire(spec.name, exits[spec.winch], wrap, truth, ctx)
-                continue
-            wires.append(
-                WireView(
-                    spec.name,
-                    exits[spec.winch].tolist(),
-                    _l(anchor),
-                    float(tensions[spec.winch]),
-                    ctx.f_max,
-                    attached,
-                )
+            winch = spec.winch
+            attached = spec.name in attached_wires
+            if carried:
+                wrap = carried.get(winch)
+                if wrap is not None and wrap["state"] == "carried":
+                    wires += self._carried_wire(spec.name, exits[winch], wrap, truth, ctx)
+                    continue
+            anchor = _l(attached_wires[spec.name].anchor_position) if attached else exits[winch]
+            wire = WireView(
+                spec.name, exits[winch], anchor, float(tensions[winch]), f_max, attached
             )
+            wires.append(wire)
         payloads = {}
         if truth is not None:
-            for p in truth.get("payloads", []):
+            for p in truth.get("payloads", ()):
                 P = np.eye(4)
                 P[:3, :3] = matrix_from_quat_xyzw(p["quat_xyzw"])
                 P[:3, 3] = p["position"]
                 payloads[p["name"]] = P
-        self.logger.write(
-            topics.SCENE,
+        quat = quat_xyzw_from_matrix(T[:3, :3])  # the body's, for /scene and /tf
+        scene = scene_update(
             t,
-            scene_update(
-                t,
-                robot=robot,
-                transform_body_to_world=T,
-                wires=wires,
-                environment=ctx.mission.environment,
-                payload_poses=payloads,
-                drones=drones,
-                include_static=False,
-            ),
+            robot=robot,
+            transform_body_to_world=T,
+            wires=wires,
+            environment=ctx.mission.environment,
+            payload_poses=payloads,
+            drones=drones,
+            include_static=False,
+            body_quat_xyzw=quat,
         )
-        self.logger.write(topics.TF, t, frame_transforms(t, T, self._camera_frames(ctx, drones)))
+        frames = frame_transforms(t, T, self._camera_frames(ctx, drones), body_quat_xyzw=quat)
+        self._write_many(t, [(topics.SCENE, scene), (topics.TF, frames)])
