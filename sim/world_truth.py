@@ -8,6 +8,7 @@ velocity estimate ``_x_now``, wires, winches, payloads and drone fleet.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,22 @@ from sim.winches import DRUM_RADIUS_GROWTH, DRUM_SLIP, encoder_lengths_in_place
 __all__ = ["WorldTruthMixin"]
 
 Array = NDArray[np.float64]
+
+
+#: a free box's quaternion by its yaw: a box (:class:`sim.contact.FreeBox`) is level and
+#: keeps its yaw, so its rotation, and the quaternion ``truth()`` reports, is computed
+#: once per box instead of at every record
+_BOX_QUATS: dict[tuple[float, float], list[float]] = {}
+
+
+def _box_quat(box: Any) -> list[float]:
+    key = (box.yaw, math.copysign(1.0, box.yaw))  # -0.0 and 0.0 give other signs of zero
+    quat = _BOX_QUATS.get(key)
+    if quat is None:
+        if len(_BOX_QUATS) > 1024:
+            _BOX_QUATS.clear()
+        quat = _BOX_QUATS[key] = quat_xyzw_from_matrix(box.rotation).tolist()
+    return list(quat)
 
 
 class WorldTruthMixin:
@@ -74,7 +91,7 @@ class WorldTruthMixin:
         payloads = {
             name: {
                 "position_in_world": box.position.tolist(),
-                "quat_xyzw": quat_xyzw_from_matrix(box.rotation).tolist(),
+                "quat_xyzw": _box_quat(box),
                 "hooked": False,
             }
             for name, box in self.payloads.items()
