@@ -46,6 +46,23 @@ def _l(x: Any) -> list:
     return np.asarray(x, dtype=float).tolist()
 
 
+def _headroom(tensions: Any, f_min: Any, f_max: Any) -> float:
+    """:func:`~cubix_mission.feasibility.tension_headroom` to the bit, on Python floats
+    (two numpy reductions cost more than the rest of the message); the bounds' signed
+    zeros, a NaN and array bounds go the numpy way."""
+    if (
+        type(tensions) is np.ndarray
+        and tensions.dtype == np.float64
+        and type(f_min) is float
+        and type(f_max) is float
+    ):
+        values = tensions.tolist()
+        total = sum(values)
+        if values and total == total and f_min != 0.0 and f_max != 0.0:  # no NaN
+            return min(min(values) - f_min, f_max - max(values)) / (f_max - f_min)
+    return tension_headroom(tensions, f_min, f_max)
+
+
 def truth_message(raw: dict) -> dict:
     """The simulator's truth dict in the ``/sim/truth`` schema (an unattached wire's
     anchor is reported at its exit point)."""
@@ -110,13 +127,14 @@ class Telemetry:
         self._lists: tuple[list, list, list] = ([], [], [])
         self._winches: list[int] = []
         self._all_winches: tuple[int, ...] = ()
+        self._attitude: tuple = (None, None, None)  # reference rotation's bytes, rpy, quat
         self._modes: dict[tuple, list[str]] = {}  # winch modes -> their names in the log
         # one RunLogger.write_many per tick for the control topics (the same file content
         # as a write each); another logger (the live view's, a test's) gets a write each
         many = getattr(type(logger), "write_many", None)
         if many is not None and type(logger).write is not RunLogger.write:
             many = None
-        self._write_many = (lambda t, items: many(logger, t, items)) if many else self._write_each
+        self._write_many = logger.write_many if many else self._write_each
 
     @classmethod
     def of_world(cls, logger: RunLogger, mission: Mission, world: Any) -> Telemetry:
@@ -226,6 +244,14 @@ class Telemetry:
                 self._modes[key] = names
         return names
 
+    def _reference_attitude(self, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """rpy and quaternion of the reference rotation, reused while it stays the same
+        matrix (a move that only translates: most of a mission's moves)."""
+        key = rotation.tobytes() if type(rotation) is np.ndarray else None
+        if key is None or key != self._attitude[0]:
+            self._attitude = (key, rpy_from_matrix(rotation), quat_xyzw_from_matrix(rotation))
+        return self._attitude[1], self._attitude[2]
+
     def _control(self, ctx: RunContext, cmd: WinchCommand, t: float) -> list[tuple[str, dict]]:
         """The control topics' messages at ``t``, in the order they are logged."""
         # numpy arrays go to the encoder as they are (orjson writes float64 arrays
@@ -270,12 +296,12 @@ class Telemetry:
         names, f_min, f_max = self._layout_lists(ctx)
         if ctx.mode is ControlMode.POSE and ctx.reference is not None:
             ref = ctx.reference
-            rotation = ref.rotation
+            rpy, quat = self._reference_attitude(ref.rotation)
             reference = {
                 "t": t,
                 "position": ref.position,
-                "rpy": rpy_from_matrix(rotation),
-                "quat_xyzw": quat_xyzw_from_matrix(rotation),
+                "rpy": rpy,
+                "quat_xyzw": quat,
                 "linear_velocity": ref.linear_velocity,
                 "angular_velocity": ref.angular_velocity,
                 "linear_acceleration": ref.linear_acceleration,
@@ -306,7 +332,7 @@ class Telemetry:
                 "saturated_high": sol.saturated_high,
                 "status": sol.status.value,
                 "solve_time_us": sol.solve_time * 1e6,
-                "capacity_indicator": tension_headroom(f, ctx.f_min, ctx.f_max),
+                "capacity_indicator": _headroom(f, ctx.f_min, ctx.f_max),
             }
             batch += ((topics.WRENCH, wrench), (topics.TENSION, tension))
         elif out.tension_reference is not None:

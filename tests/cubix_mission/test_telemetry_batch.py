@@ -4,17 +4,20 @@ caches (winch mode names, clamp flags by winch) give what the plain conversions 
 
 from __future__ import annotations
 
+import math
 import re
 from types import SimpleNamespace
 
 import numpy as np
 from mcap.reader import make_reader
 
+from cubix_mission.feasibility import tension_headroom
 from cubix_mission.interfaces import WinchMode
 from cubix_mission.log import RunLogger, run_metadata
 from cubix_mission.mission.executor import Executor, RunOutcome
 from cubix_mission.mission.mock_backend import MockBackend
-from cubix_mission.mission.telemetry import Telemetry
+from cubix_mission.mission.telemetry import Telemetry, _headroom
+from cubix_mission.schemas.encoding import encode_message
 
 from .mission.helpers import FRAME, FRAME_START, mission
 
@@ -132,3 +135,19 @@ def test_mode_names_and_clamp_flags_are_the_plain_conversions():
     assert flags((3, 0), np.array([True, True])) == [True, False, False, True]
     assert flags((0, 1, 2, 3), np.array([1.0, 0.0, 0.0, 2.0])) == [True, False, False, True]
     assert flags((0, 1, 2, 3), [False, True, True, False]) == [False, True, True, False]
+
+
+def test_the_capacity_indicator_is_tension_headroom_to_the_bit():
+    rng = np.random.default_rng(3)
+    cases = [rng.uniform(-10.0, 200.0, size=n) for n in (1, 4, 8, 8, 8)]
+    cases += [np.array([5.0, 5.0, 180.0]), np.array([0.0, -0.0, 3.0]), np.array([-0.0, 0.0])]
+    cases += [np.array([1.0, np.inf]), np.array([np.nan, 1.0, 2.0]), np.array([1.0, np.nan])]
+    cases += [np.array([np.inf, -np.inf]), np.array([3, 4], dtype=np.int64)]
+    for f in cases:
+        for f_min, f_max in ((5.0, 180.0), (0.0, 180.0), (-0.0, 50.0), (5.0, 0.0), (180.0, 5.0)):
+            for lo, hi in ((f_min, f_max), (np.float64(f_min), f_max)):
+                with np.errstate(all="ignore"):
+                    expected = tension_headroom(f, lo, hi)
+                    got = _headroom(f, lo, hi)
+                assert encode_message({"c": got}) == encode_message({"c": expected}), (f, lo, hi)
+                assert math.copysign(1.0, got) == math.copysign(1.0, expected)
