@@ -18,6 +18,7 @@ from __future__ import annotations
 import base64
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from functools import partial
 from typing import NamedTuple
 
 import numpy as np
@@ -25,7 +26,13 @@ import numpy as np
 from cubix_mission.environment import Environment
 from cubix_mission.errors import LogError
 from cubix_mission.robot import Robot
-from cubix_mission.schemas.encoding import log_time_ns
+from cubix_mission.schemas.encoding import (
+    Fragment,
+    JsonTemplate,
+    encode_message,
+    encoded_floats,
+    log_time_ns,
+)
 from cubix_mission.spatial import quat_xyzw_from_matrix
 
 __all__ = [
@@ -139,17 +146,6 @@ def _lines(points: Iterable[Sequence[float]], color, thickness: float) -> dict:
         "color": _color(color),
         "colors": [],
         "indices": [],
-    }
-
-
-def _text(position, text: str, color, font_size: float = 14.0) -> dict:
-    return {
-        "pose": _pose(position),
-        "billboard": True,
-        "font_size": font_size,
-        "scale_invariant": True,
-        "color": _color(color),
-        "text": text,
     }
 
 
@@ -274,6 +270,7 @@ def scene_update(
     drones: Iterable[DroneView | tuple] = (),
     include_static: bool = True,
     body_quat_xyzw: Sequence[float] | None = None,
+    encoded_wires: bool = False,
 ) -> dict:
     """``foxglove.SceneUpdate`` of the robot, its wires, payloads and drones (and the
     environment unless ``include_static`` is False).
@@ -290,13 +287,14 @@ def scene_update(
         include_static: also draw :func:`static_scene`'s entities.
         body_quat_xyzw: ``quat_xyzw_from_matrix`` of the body rotation when the caller
             has it already (the telemetry shares it with ``/tf``).
+        encoded_wires: the wires' entities as pre-encoded JSON (``orjson.Fragment``, when
+            orjson has them): the same bytes through :func:`encode_message`, for the log.
 
     Raises:
         LogError: a payload name not in the environment.
 
-    Built at the scene rate for every run (10 Hz): each primitive is written out as a
-    dict literal on Python floats, in the key order of the helpers above (the same JSON
-    bytes as building it from them, ``tests/cubix_mission/test_scene_bytes.py``).
+    The wires are built as dict literals on Python floats (or filled into templates), key
+    for key as the helpers above build them (``tests/cubix_mission/test_scene_bytes.py``).
     """
     T = np.asarray(transform_body_to_world, dtype=float)
     quat = quat_xyzw_from_matrix(T[:3, :3]) if body_quat_xyzw is None else body_quat_xyzw
@@ -304,13 +302,13 @@ def scene_update(
     body = _cube(T[:3, 3], (robot.size,) * 3, _BODY, quat)
     entities = [_entity(t, "cubix/body", cubes=[body])]
     f_min = robot.f_min
-    for wire in wires:
-        w = wire if type(wire) is WireView else WireView(*wire)
-        entities.append(_wire_entity(sec, nsec, w, f_min))
-    sizes = None
+    views = [wire if type(wire) is WireView else WireView(*wire) for wire in wires]
+    if encoded_wires and Fragment is not None:
+        entities += _encoded_wires(sec, nsec, views, f_min)
+    else:
+        entities += [_wire_entity(w.name, sec, nsec, *_wire_values(w, f_min)) for w in views]
+    sizes = {p.name: p.size for p in environment.payloads}
     for name, pose in payload_poses.items():
-        if sizes is None:
-            sizes = {p.name: p.size for p in environment.payloads}
         if name not in sizes:
             raise LogError(
                 f"payload {name!r} is not in the environment (payloads: {', '.join(sizes)})"
@@ -342,9 +340,9 @@ def _xyz_floats(v: Sequence[float]) -> tuple[float, float, float]:
     return float(v[0]), float(v[1]), float(v[2])
 
 
-def _wire_entity(sec: int, nsec: int, w: WireView, f_min: float) -> dict:
-    """A wire's entity: the line exit -> anchor, a sphere at the anchor, the tension as
-    text (what ``_entity``, ``_lines``, ``_sphere`` and ``_text`` make of it)."""
+def _wire_values(w: WireView, f_min: float) -> tuple:
+    """The values of a wire's entity that change: its metadata strings, anchor, exit,
+    label position, colour and label (the slots of :func:`_wire_entity`)."""
     ex, ey, ez = _xyz_floats(w.exit_in_world)
     ax, ay, az = _xyz_floats(w.anchor_in_world)
     tension = w.tension
@@ -353,60 +351,73 @@ def _wire_entity(sec: int, nsec: int, w: WireView, f_min: float) -> dict:
         r, g, b, a = float(r), float(g), float(b), float(a)
     else:
         r, g, b, a = _SLACK
+    mx, my, mz = 0.5 * (ex + ax), 0.5 * (ey + ay), 0.5 * (ez + az)
+    strings = f"{tension:.2f}", str(bool(w.attached))
+    return (*strings, ax, ay, az, ex, ey, ez, mx, my, mz, r, g, b, a, f"{w.name} {tension:.0f} N")
+
+
+# fmt: off
+def _wire_entity(name, sec, nsec, tension_s, attached_s, ax, ay, az, ex, ey, ez, mx, my, mz,
+                 r, g, b, a, label) -> dict:
+    """A wire's entity from its values (:func:`_wire_values`): the line exit -> anchor, a
+    sphere at the anchor, the tension as text, as ``_entity``, ``_lines``, ``_sphere``
+    and ``_text`` (the original helpers) made it, key for key."""
+    def identity():
+        return {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+
     return {
-        "timestamp": {"sec": sec, "nsec": nsec},
-        "frame_id": "world",
-        "id": f"wire/{w.name}",
-        "lifetime": {"sec": 0, "nsec": 0},
-        "frame_locked": False,
-        "metadata": [
-            {"key": "tension_N", "value": f"{tension:.2f}"},
-            {"key": "attached", "value": str(bool(w.attached))},
-        ],
-        "arrows": [],
-        "cubes": [],
-        "spheres": [
-            {
-                "pose": {
-                    "position": {"x": ax, "y": ay, "z": az},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                },
-                "size": {"x": 0.04, "y": 0.04, "z": 0.04},
-                "color": {"r": 0.95, "g": 0.75, "b": 0.1, "a": 1.0},  # _ANCHOR
-            }
-        ],
+        "timestamp": {"sec": sec, "nsec": nsec}, "frame_id": "world", "id": f"wire/{name}",
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False,
+        "metadata": [{"key": "tension_N", "value": tension_s},
+                     {"key": "attached", "value": attached_s}],
+        "arrows": [], "cubes": [],
+        "spheres": [{
+            "pose": {"position": {"x": ax, "y": ay, "z": az}, "orientation": identity()},
+            "size": {"x": 0.04, "y": 0.04, "z": 0.04},
+            "color": {"r": 0.95, "g": 0.75, "b": 0.1, "a": 1.0},  # _ANCHOR
+        }],
         "cylinders": [],
-        "lines": [
-            {
-                "type": LINE_LIST,
-                "pose": {
-                    "position": {"x": 0.0, "y": 0.0, "z": 0.0},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                },
-                "thickness": 0.008,
-                "scale_invariant": False,
-                "points": [{"x": ex, "y": ey, "z": ez}, {"x": ax, "y": ay, "z": az}],
-                "color": {"r": r, "g": g, "b": b, "a": a},
-                "colors": [],
-                "indices": [],
-            }
-        ],
+        "lines": [{
+            "type": LINE_LIST,
+            "pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": identity()},
+            "thickness": 0.008, "scale_invariant": False,
+            "points": [{"x": ex, "y": ey, "z": ez}, {"x": ax, "y": ay, "z": az}],
+            "color": {"r": r, "g": g, "b": b, "a": a}, "colors": [], "indices": [],
+        }],
         "triangles": [],
-        "texts": [
-            {
-                "pose": {
-                    "position": {"x": 0.5 * (ex + ax), "y": 0.5 * (ey + ay), "z": 0.5 * (ez + az)},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
-                },
-                "billboard": True,
-                "font_size": 14.0,
-                "scale_invariant": True,
-                "color": {"r": r, "g": g, "b": b, "a": a},
-                "text": f"{w.name} {tension:.0f} N",
-            }
-        ],
+        "texts": [{
+            "pose": {"position": {"x": mx, "y": my, "z": mz}, "orientation": identity()},
+            "billboard": True, "font_size": 14.0, "scale_invariant": True,
+            "color": {"r": r, "g": g, "b": b, "a": a}, "text": label,
+        }],
         "models": [],
     }
+# fmt: on
+
+
+_WIRE_TEMPLATES: dict[str, JsonTemplate] = {}
+
+
+def _encoded_wires(sec: int, nsec: int, wires: list[WireView], f_min: float) -> list:
+    """The wires' entities as JSON fragments, filled into one template per wire name with
+    one encoding of all their floats (the bytes of :func:`_wire_entity`'s dicts)."""
+    values = [_wire_values(w, f_min) for w in wires]
+    floats = encoded_floats([x for v in values for x in v[2:15]])
+    stamp = (b"%d" % sec, b"%d" % nsec)
+    out = []
+    for k, w in enumerate(wires):
+        template = _WIRE_TEMPLATES.get(w.name)
+        if template is None:
+            if len(_WIRE_TEMPLATES) > 4096:
+                _WIRE_TEMPLATES.clear()
+            template = JsonTemplate(partial(_wire_entity, w.name), 18)
+            _WIRE_TEMPLATES[w.name] = template
+        v = values[k]
+        # the metadata strings are digits, a sign, a point, nan, inf, True or False
+        head = (*stamp, b'"%s"' % v[0].encode(), b'"%s"' % v[1].encode())
+        label = encode_message(v[15])
+        out.append(Fragment(template.fill((*head, *floats[13 * k : 13 * k + 13], label))))
+    return out
 
 
 def frame_transforms(
@@ -431,19 +442,11 @@ def frame_transforms(
     transforms = []
     for child, T in frames.items():
         T = np.asarray(T, dtype=float)
-        if child == "body" and body_quat_xyzw is not None:
-            q = body_quat_xyzw
-        else:
-            q = quat_xyzw_from_matrix(T[:3, :3])
-        transforms.append(
-            {
-                "timestamp": {"sec": sec, "nsec": nsec},
-                "parent_frame_id": "world",
-                "child_frame_id": child,
-                "translation": _vec3(T[:3, 3]),
-                "rotation": _quat(q),
-            }
-        )
+        known = child == "body" and body_quat_xyzw is not None
+        q = body_quat_xyzw if known else quat_xyzw_from_matrix(T[:3, :3])
+        stamp = {"sec": sec, "nsec": nsec}
+        transforms.append({"timestamp": stamp, "parent_frame_id": "world", "child_frame_id": child,
+                           "translation": _vec3(T[:3, 3]), "rotation": _quat(q)})  # fmt: skip
     return {"transforms": transforms}
 
 

@@ -459,6 +459,7 @@ class Telemetry:
             drones=drones,
             include_static=False,
             body_quat_xyzw=quat,
+            encoded_wires=True,  # pre-encoded JSON fragments: the same bytes, built faster
         )
         frames = frame_transforms(t, T, self._camera_frames(ctx, drones), body_quat_xyzw=quat)
         self._write_many(t, [(topics.SCENE, scene), (topics.TF, frames)])

@@ -17,8 +17,10 @@ from __future__ import annotations
 import datetime as _dt
 import enum
 import json
+import operator
+import re
 import sys
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +47,9 @@ __all__ = [
     "decode_metadata",
     "metadata_from_records",
     "log_time_ns",
+    "Fragment",
+    "JsonTemplate",
+    "encoded_floats",
 ]
 
 #: Version of the log layout (topics, schemas, metadata); readers refuse newer logs.
@@ -111,6 +116,44 @@ if orjson is not None:
 
 else:  # pragma: no cover - depends on the environment
     encode_message = encode_message_stdlib
+
+#: ``orjson.Fragment`` (pre-encoded JSON that :func:`encode_message` writes as it is), or
+#: None without orjson (or with one older than fragments): then :class:`JsonTemplate`
+#: is not available and callers build plain dicts
+Fragment = getattr(orjson, "Fragment", None)
+_SLOT = re.compile(rb'"\\u0001(\d+)\\u0001"')
+
+
+class JsonTemplate:
+    """The JSON bytes of messages of one shape, filled in instead of encoded: ``build``'s
+    message is encoded once with a sentinel string as each of its ``slots`` values, and
+    :meth:`fill` puts each value's own encoding where its sentinel was. The bytes are
+    :func:`encode_message`'s of ``build(*values)`` when every slot is a whole JSON value
+    (a number, a string, ...), not part of a string.
+
+    Raises:
+        LogError: orjson has no fragments, or a slot is not a whole value of the message.
+    """
+
+    def __init__(self, build: Callable[..., Any], slots: int) -> None:
+        if Fragment is None:
+            raise LogError("JsonTemplate needs orjson >= 3.9 (orjson.Fragment)")
+        data = encode_message(build(*(f"\x01{k}\x01" for k in range(slots))))
+        parts = _SLOT.split(data)
+        literals, order = parts[0::2], [int(k) for k in parts[1::2]]
+        if sorted(set(order)) != list(range(slots)) or b"\\u0001" in b"".join(literals):
+            raise LogError("a JsonTemplate slot must be a whole JSON value of the message")
+        self._format = b"%s".join(part.replace(b"%", b"%%") for part in literals)
+        self._order = operator.itemgetter(*order) if len(order) > 1 else lambda v: (v[order[0]],)
+
+    def fill(self, values: Sequence[bytes]) -> bytes:
+        """The message's JSON with ``values[k]`` (encoded JSON values) in slot ``k``."""
+        return self._format % self._order(values)
+
+
+def encoded_floats(values: Sequence[float]) -> list[bytes]:
+    """Each float's JSON as :func:`encode_message` writes it (NaN and infinities: null)."""
+    return encode_message(list(values))[1:-1].split(b",") if values else []
 
 
 def run_metadata(

@@ -149,7 +149,7 @@ def _wires(T, as_lists: bool):
     attached = [True, True, True, False, True, True, True, False]
     return [
         WireView(
-            f"w{i}",
+            f"w{i}" if i != 7 else "w\"7\\é",
             exits[i] if as_lists else np.array(exits[i]),
             anchors[i] if as_lists else np.asarray(anchors[i], dtype=float),
             tensions[i],
@@ -182,6 +182,10 @@ def test_the_dynamic_scene_and_tf_have_the_plain_builders_bytes(t, rpy, position
         t, wires=wires, drones=drones, include_static=False, body_quat_xyzw=quat, **kw
     )
     assert encode_message(got) == encode_message(expected)
+    got = scene_update(
+        t, wires=wires, drones=drones, include_static=False, encoded_wires=True, **kw
+    )
+    assert encode_message(got) == encode_message(expected)  # the log's: JSON fragments
     tuples = [tuple(w) for w in wires]  # plain tuples are WireViews too
     got = scene_update(t, wires=tuples, drones=drones, include_static=False, **kw)
     assert encode_message(got) == encode_message(expected)
