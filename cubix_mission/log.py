@@ -322,9 +322,9 @@ class RunLogger:
                 raise LogError(f"log {self.path} is not open (use open() or a with block)")
             if self._sink.error is not None:
                 raise LogError(f"cannot write log {self.path}: {self._sink.error}")
-            logs, at_once = self._logs, False
+            logs, at_once, encode = self._logs, False, encode_message
             for topic, message in messages:
-                data = encode_message(message)
+                data = encode(message)
                 log = logs.get(topic) or self._register(topic)
                 if self.validate:
                     self._check(topic, t, data)

@@ -85,9 +85,9 @@ class WorldTruthMixin:
 
         Built at the log's state rate (100 Hz): whole arrays go to lists at once, and a
         hooked payload shares the body's rotation (its quaternion is the body's)."""
-        wires = self.wires
+        wires, R, p = self.wires, self.rotation, self.position
         x = self._x_now.tolist()
-        quat = quat_xyzw_from_matrix(self.rotation).tolist()
+        quat = quat_xyzw_from_matrix(R).tolist()
         payloads = {
             name: {
                 "position_in_world": box.position.tolist(),
@@ -97,7 +97,7 @@ class WorldTruthMixin:
             for name, box in self.payloads.items()
         }
         if self._hooked is not None:
-            hook = self.rotation @ self._hooked.hook_offset_in_body + self.position
+            hook = R @ self._hooked.hook_offset_in_body + p
             payloads[self._hooked.name] = {
                 "position_in_world": hook.tolist(),
                 "quat_xyzw": quat,
@@ -105,10 +105,10 @@ class WorldTruthMixin:
             }
         attached = wires.attached.tolist()
         anchors = wires.anchors_in_world.tolist()
-        exits = wires.exit_points_in_world(self.rotation, self.position).tolist()
+        exits = wires.exit_points_in_world(R, p).tolist()
         return {
             "t": self._now,
-            "position_in_world": self.position.tolist(),
+            "position_in_world": p.tolist(),
             "quat_xyzw": quat,
             "linear_velocity_in_world": x[:3],
             "angular_velocity_in_world": x[3:6],
