@@ -131,6 +131,11 @@ def run(quick: bool = False) -> list[dict]:
             timing = _time_us(lambda i: log.write(topics.STATE, i * 1e-3, lists), repeats)
         rows.append(_row("log_write_state_us", timing, goal="< 20 us median",
                          note="encode + MCAP write + flush policy"))  # fmt: skip
+        with RunLogger(Path(tmp) / "tick.mcap", metadata=meta) as log:
+            tick = [(topic, lists) for topic in (topics.STATE,) * 6]
+            timing = _time_us(lambda i: log.write_many(i * 1e-3, tick), repeats // 6)
+        rows.append(_row("log_write_many_6_state_us", timing,
+                         note="six /cubix/state messages in one call"))  # fmt: skip
         rows += _mix(Path(tmp), 0.5 if quick else 3.0)
 
     robot = load_robot()
@@ -147,6 +152,15 @@ def run(quick: bool = False) -> list[dict]:
     rows.append(_row("log_scene_update_us", _time_us(scene, repeats // 10),
                      goal="< 1000 us (20 Hz uses < 2% of a core)",
                      note="build + encode, 8 wires, dynamic part only"))  # fmt: skip
+
+    def scene_log(i):  # as the telemetry builds it: wires filled into JSON templates
+        msg = scene_update(i * 0.05, robot=robot, transform_body_to_world=T, wires=wires,
+                           environment=env, payload_poses={}, include_static=False,
+                           encoded_wires=True)  # fmt: skip
+        encode_message(msg)
+
+    rows.append(_row("log_scene_update_encoded_us", _time_us(scene_log, repeats // 10),
+                     note="the same bytes, the telemetry's path (encoded_wires)"))  # fmt: skip
     return rows
 
 
