@@ -1,6 +1,9 @@
 """Closed-loop real-time factor of each shipped mission (controller at 1 kHz, logging on),
 on the plant ``cubix-mission run`` simulates by default (the mission's ``reality:``, else
-``nominal``)."""
+``nominal``).
+
+Run alone with ``python -m benchmarks.bench_missions [NAME ...]`` (shipped missions by
+name, default all), which prints the rows as JSON lines."""
 
 from __future__ import annotations
 
@@ -49,14 +52,16 @@ def _median(values: list[float]) -> float:
     return sorted(values)[len(values) // 2]
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Per mission: one bare run first (it loads the cached compiled core, which a
-    process pays once: docs/performance.md gives the start-up apart), then the median
-    of 3 logged and 3 bare runs (1 each for a mission that takes over 20 s)."""
+def run(quick: bool = False, names: tuple[str, ...] = ()) -> list[dict]:
+    """Per mission (``names``: these shipped missions only; ``quick``: outdoor_trees): one
+    bare run first (it loads the cached compiled core, which a process pays once:
+    docs/performance.md gives the start-up apart), then the median of 3 logged and 3
+    bare runs (1 each for a mission that takes over 20 s)."""
     rows = []
     goals = {"frame_8wire": ">= 30x", "outdoor_trees": ">= 50x", "flying_anchors": ">= 5x"}
+    names = ("outdoor_trees",) if quick else names
     for path in sorted(MISSIONS.glob("*.yaml")):
-        if quick and path.stem != "outdoor_trees":
+        if names and path.stem not in names:
             continue
         sim_bare, first_wall, first_cpu = _run(path, None)
         repeats = 1 if first_wall > 20.0 else 3
@@ -101,3 +106,11 @@ def run(quick: bool = False) -> list[dict]:
             }
         )
     return rows
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    for row in run(names=tuple(sys.argv[1:])):
+        print(json.dumps(row), flush=True)
