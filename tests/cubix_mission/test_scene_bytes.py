@@ -149,7 +149,7 @@ def _wires(T, as_lists: bool):
     attached = [True, True, True, False, True, True, True, False]
     return [
         WireView(
-            f"w{i}" if i != 7 else "w\"7\\é",
+            f"w{i}" if i != 7 else 'w"7\\é',
             exits[i] if as_lists else np.array(exits[i]),
             anchors[i] if as_lists else np.asarray(anchors[i], dtype=float),
             tensions[i],
