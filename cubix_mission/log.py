@@ -313,9 +313,16 @@ class RunLogger:
         one :meth:`write` each, with one lock, one clock reading and one check of the flush
         policy for all of them (the telemetry's control topics, 100 times a second).
 
+        A :meth:`write` replaced in a subclass or on the class (a test's hook) is called
+        for each message instead, so it sees every message.
+
         Raises:
             LogError: as :meth:`write` (the messages before the bad one are written).
         """
+        if type(self).write is not _PLAIN_WRITE:
+            for topic, message in messages:
+                self.write(topic, t, message)
+            return
         ns = log_time_ns(t)
         with self._lock:
             if self._writer is None:
@@ -393,3 +400,7 @@ class RunLogger:
         problem = schema_problem(definition, json.loads(data))
         if problem is not None:
             raise LogError(f"{topic} at t={t}: {problem}")
+
+
+#: :meth:`RunLogger.write` as defined here (``write_many`` defers to any other)
+_PLAIN_WRITE = RunLogger.write

@@ -131,9 +131,7 @@ class Telemetry:
         self._modes: dict[tuple, list[str]] = {}  # winch modes -> their names in the log
         # one RunLogger.write_many per tick for the control topics (the same file content
         # as a write each); another logger (the live view's, a test's) gets a write each
-        many = getattr(type(logger), "write_many", None)
-        if many is not None and type(logger).write is not RunLogger.write:
-            many = None
+        many = getattr(type(logger), "write_many", None) is not None
         self._write_many = logger.write_many if many else self._write_each
 
     @classmethod

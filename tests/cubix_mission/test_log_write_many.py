@@ -55,3 +55,38 @@ def test_write_many_flushes_at_once_for_a_step_and_validates(tmp_path):
     assert LogReader(path).message_counts() == {"/cubix/state": 3, "/mission/step": 1}
     with pytest.raises(LogError, match="not open"):
         log.write_many(0.005, [("/cubix/state", state)])
+
+
+def test_a_replaced_write_sees_every_message_of_write_many(tmp_path, monkeypatch):
+    seen = []
+
+    class Hooked(RunLogger):
+        def write(self, topic, t, message):
+            seen.append(("subclass", topic, t))
+            super().write(topic, t, message)
+
+    items = [
+        ("/cubix/state", _at("/cubix/state", 0.0)),
+        ("/cubix/current", _at("/cubix/current", 0.0)),
+    ]
+    with Hooked(tmp_path / "a.mcap", metadata=_meta()) as log:
+        log.write_many(0.01, items)
+    plain = RunLogger.write
+
+    def hook(self, topic, t, message):  # as a test hooks the class (test_review_logs)
+        seen.append(("class", topic, t))
+        plain(self, topic, t, message)
+
+    monkeypatch.setattr(RunLogger, "write", hook)
+    with RunLogger(tmp_path / "b.mcap", metadata=_meta()) as log:
+        log.write_many(0.02, items)
+    assert seen == [
+        ("subclass", "/cubix/state", 0.01),
+        ("subclass", "/cubix/current", 0.01),
+        ("class", "/cubix/state", 0.02),
+        ("class", "/cubix/current", 0.02),
+    ]
+    assert LogReader(tmp_path / "b.mcap").message_counts() == {
+        "/cubix/state": 1,
+        "/cubix/current": 1,
+    }
