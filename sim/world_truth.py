@@ -8,6 +8,7 @@ velocity estimate ``_x_now``, wires, winches, payloads and drone fleet.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -20,6 +21,22 @@ from sim.winches import DRUM_RADIUS_GROWTH, DRUM_SLIP, encoder_lengths_in_place
 __all__ = ["WorldTruthMixin"]
 
 Array = NDArray[np.float64]
+
+
+#: a free box's quaternion by its yaw: a box (:class:`sim.contact.FreeBox`) is level and
+#: keeps its yaw, so its rotation, and the quaternion ``truth()`` reports, is computed
+#: once per box instead of at every record
+_BOX_QUATS: dict[tuple[float, float], list[float]] = {}
+
+
+def _box_quat(box: Any) -> list[float]:
+    key = (box.yaw, math.copysign(1.0, box.yaw))  # -0.0 and 0.0 give other signs of zero
+    quat = _BOX_QUATS.get(key)
+    if quat is None:
+        if len(_BOX_QUATS) > 1024:
+            _BOX_QUATS.clear()
+        quat = _BOX_QUATS[key] = quat_xyzw_from_matrix(box.rotation).tolist()
+    return list(quat)
 
 
 class WorldTruthMixin:
@@ -68,19 +85,19 @@ class WorldTruthMixin:
 
         Built at the log's state rate (100 Hz): whole arrays go to lists at once, and a
         hooked payload shares the body's rotation (its quaternion is the body's)."""
-        wires = self.wires
+        wires, R, p = self.wires, self.rotation, self.position
         x = self._x_now.tolist()
-        quat = quat_xyzw_from_matrix(self.rotation).tolist()
+        quat = quat_xyzw_from_matrix(R).tolist()
         payloads = {
             name: {
                 "position_in_world": box.position.tolist(),
-                "quat_xyzw": quat_xyzw_from_matrix(box.rotation).tolist(),
+                "quat_xyzw": _box_quat(box),
                 "hooked": False,
             }
             for name, box in self.payloads.items()
         }
         if self._hooked is not None:
-            hook = self.rotation @ self._hooked.hook_offset_in_body + self.position
+            hook = R @ self._hooked.hook_offset_in_body + p
             payloads[self._hooked.name] = {
                 "position_in_world": hook.tolist(),
                 "quat_xyzw": quat,
@@ -88,10 +105,10 @@ class WorldTruthMixin:
             }
         attached = wires.attached.tolist()
         anchors = wires.anchors_in_world.tolist()
-        exits = wires.exit_points_in_world(self.rotation, self.position).tolist()
+        exits = wires.exit_points_in_world(R, p).tolist()
         return {
             "t": self._now,
-            "position_in_world": self.position.tolist(),
+            "position_in_world": p.tolist(),
             "quat_xyzw": quat,
             "linear_velocity_in_world": x[:3],
             "angular_velocity_in_world": x[3:6],
