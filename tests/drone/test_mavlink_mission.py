@@ -164,10 +164,12 @@ def test_rtl_returns_home_and_lands(vehicle, gcs, how):
         gcs.quiet("HEARTBEAT", 0.05)
         s = vehicle.snapshot()
         top = max(top, s["position_in_world"][2])
-        if not s["flying"]:
+        # landed, disarmed and back in AUTO.LOITER: the vehicle's loop switches the mode
+        # in the iteration after the drone disarms, so a snapshot can fall between them
+        if not s["flying"] and not s["armed"] and s["sub_mode"] == 3:
             break
     assert top == pytest.approx(1.2, abs=0.1)
-    assert not s["armed"] and s["sub_mode"] == 3
+    assert not s["flying"] and not s["armed"] and s["sub_mode"] == 3
     np.testing.assert_allclose(s["position_in_world"][:2], [0.0, 0.0], atol=0.25)
 
 
