@@ -19,6 +19,7 @@ per-solve means.
 
 from __future__ import annotations
 
+import time
 from types import SimpleNamespace
 
 import numba
@@ -105,8 +106,6 @@ def _solve_batch(Ws, ws, start, count, params, tensions, active, achieved, resid
 def _in_kernel(robot, layout: WireLayout, wrenches: list) -> np.ndarray:
     """Per-solve means [us] of batches of :data:`BATCH` consecutive QPs, solved by a
     compiled loop with the solver's own warm-start arrays (module docstring)."""
-    import time
-
     m = layout.num_wires
     tension = TensionSolver(m, robot.f_min, robot.f_max, method="active_set")
     Ws = np.ascontiguousarray([W for W, _ in wrenches])

@@ -298,15 +298,20 @@ class RunLogger:
         """
         ns = log_time_ns(t)
         with self._lock:
-            if self._writer is None:
-                raise LogError(f"log {self.path} is not open (use open() or a with block)")
-            if self._sink.error is not None:
-                raise LogError(f"cannot write log {self.path}: {self._sink.error}")
+            self._check_writable()
             log = self._logs.get(topic) or self._register(topic)
             if self.validate:
                 self._check(topic, t, data)
             log(data, ns, None)
             self._apply_flush_policy(t, topic in self._flush_at_once)
+
+    def _check_writable(self) -> None:
+        """Raise :class:`LogError` when the log is not open or its file failed (under
+        the lock)."""
+        if self._writer is None:
+            raise LogError(f"log {self.path} is not open (use open() or a with block)")
+        if self._sink.error is not None:
+            raise LogError(f"cannot write log {self.path}: {self._sink.error}")
 
     def write_many(self, t: float, messages: Iterable[tuple[str, Mapping[str, Any]]]) -> None:
         """Log several messages at run time ``t`` [s], in order: the same file content as
@@ -325,10 +330,7 @@ class RunLogger:
             return
         ns = log_time_ns(t)
         with self._lock:
-            if self._writer is None:
-                raise LogError(f"log {self.path} is not open (use open() or a with block)")
-            if self._sink.error is not None:
-                raise LogError(f"cannot write log {self.path}: {self._sink.error}")
+            self._check_writable()
             logs, at_once, encode = self._logs, False, encode_message
             for topic, message in messages:
                 data = encode(message)

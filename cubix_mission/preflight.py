@@ -34,7 +34,7 @@ which the plan does not know: its spline is checked from its first via pose
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -172,8 +172,6 @@ def check_rest(
     ``after`` as :func:`check_mission` does, then takes the new anchors. Returns the
     failed verdicts (empty: the rest is flyable), or None when ``after`` is not a
     top-level step (inside a ``parallel`` group the plan's state there is not known)."""
-    from dataclasses import replace
-
     if not any(s is after for s in mission.steps):
         return None
     plan = PreflightPlan(mission, disturbance or Disturbance(), samples)

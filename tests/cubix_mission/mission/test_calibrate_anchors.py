@@ -225,18 +225,26 @@ def test_max_tension_bounds_the_controller_during_the_step_only(tmp_path):
     assert len(after) == 1 and next(iter(after))[0] > 60.0
 
 
+HIGH = "  - move: {name: high, to: {position: [0.0, 0.0, 0.6]}, duration: 2.0}\n"
+
+
+def run_with_top_anchors_lowered(tmp_path, drop: float):
+    """Calibrate, then move up to z = 0.6 m, with the frame's top anchors really ``drop``
+    [m] lower than the mission says."""
+    offsets = np.zeros((8, 3))
+    offsets[4:, 2] = -drop
+    return run(
+        tmp_path, TIE + CALIBRATE + HIGH, head=FRAME, setup=offset_anchors(offsets),
+        position=FRAME_START,
+    )  # fmt: skip
+
+
 def test_a_rest_of_the_mission_that_the_true_anchors_cannot_fly_is_refused(tmp_path):
     # the frame's top anchors are really 0.55 m lower (z = 0.45 m): calibrated around
     # z = 0.3 they are found, and the move up to z = 0.6 would put the body above them
     # (nothing pulls it up): the step fails before that move starts, keeping the found
     # anchors (the best knowledge of the site) for the safe stop
-    offsets = np.zeros((8, 3))
-    offsets[4:, 2] = -0.55
-    high = "  - move: {name: high, to: {position: [0.0, 0.0, 0.6]}, duration: 2.0}\n"
-    result, ev, backend, ex = run(
-        tmp_path, TIE + CALIBRATE + high, head=FRAME, setup=offset_anchors(offsets),
-        position=FRAME_START,
-    )  # fmt: skip
+    result, ev, backend, ex = run_with_top_anchors_lowered(tmp_path, 0.55)
     assert result.outcome is RunOutcome.FAILED
     message = ev.message("cal", "failed")
     assert "but the rest of the mission is not flyable on them: step 2 high (move)" in message
@@ -245,19 +253,13 @@ def test_a_rest_of_the_mission_that_the_true_anchors_cannot_fly_is_refused(tmp_p
     for wire in ex.ctx.attached.values():
         assert np.linalg.norm(wire.anchor_position - backend.anchors[wire.winch]) < 0.005
     # on the nominal anchors the same mission passes the preflight
-    assert check_mission(mission(tmp_path, TIE + CALIBRATE + high, FRAME), samples=8).flyable
+    assert check_mission(mission(tmp_path, TIE + CALIBRATE + HIGH, FRAME), samples=8).flyable
 
 
 def test_a_rest_without_margin_for_the_disturbance_box_is_said_and_flown(tmp_path):
     # top anchors 0.4 m lower (z = 0.6 m): at z = 0.6 the body can still be held
     # (gravity alone: flyable) but not against the preflight's +-10 N / 1 N m box
-    offsets = np.zeros((8, 3))
-    offsets[4:, 2] = -0.4
-    high = "  - move: {name: high, to: {position: [0.0, 0.0, 0.6]}, duration: 2.0}\n"
-    result, ev, backend, ex = run(
-        tmp_path, TIE + CALIBRATE + high, head=FRAME, setup=offset_anchors(offsets),
-        position=FRAME_START,
-    )  # fmt: skip
+    result, ev, *_ = run_with_top_anchors_lowered(tmp_path, 0.4)
     assert result.outcome is RunOutcome.SUCCEEDED, result.message
     message = ev.message("cal", "succeeded")
     assert "keeps no margin for the preflight's disturbance box (flying on): step 2 high" in message
