@@ -14,7 +14,13 @@ import os
 import resource
 from pathlib import Path
 
+import cv2
 import pytest
+
+# The suite's workers fill the cores already: OpenCV's own thread pool (the simulated
+# drones' tag detection, camera remaps) only adds spinning on top (measured on a
+# flying_anchors deploy: 21.6 CPU-s with its 2 threads, 20.1 with 1, the same log).
+cv2.setNumThreads(1)
 
 
 def pytest_collection_modifyitems(config, items):
