@@ -131,15 +131,33 @@ class SimRobot:
             odometry_age=self._age,
         )
 
-    def _steps_before_drones(self, n: int) -> int:
-        """How many of the next ``n`` steps end before the drones' next step (the
-        drone fleet, its cameras and the wire wraps step in Python after every
-        ``fleet.step`` world steps)."""
+    def _steps_to_drones(self, n: int) -> int:
+        """How many of the next ``n`` steps run before the drones' next step, that one
+        included (the drone fleet, its cameras and the wire wraps step in Python after
+        every ``fleet.step`` world steps: :meth:`_drones_after_batch`)."""
         fleet = self.world._fleet
         if fleet is None or not fleet.drones:
             return n
         every = fleet._every
-        return min(n, every - 1 - self.world._k % every)
+        return min(n, every - self.world._k % every)
+
+    def _drones_after_batch(self) -> None:
+        """The drone step that follows the batch's last world step, as
+        :meth:`sim.world.SimWorld.step` takes it after that step's physics, and the
+        encoders read again after it (a wire caught or let go round a pillar moves its
+        length between the free wire and the encoder offset), so the state is
+        :meth:`read`'s after a Python step to the bit. The odometry sample and the
+        measured currents of that step do not depend on the drones."""
+        w = self.world
+        fleet = w._fleet
+        if fleet is None or not fleet.due(w._k):
+            return
+        fleet.step()
+        self._lengths, self._rates = w.encoder_readings()
+        k = w.winches.kernel_params  # the driver's drum law (the description's)
+        paid_out_from_encoder(
+            self._lengths, self._rates, k[P_RADIUS], k[P_MODEL_GROWTH], k[P_CAPACITY]
+        )
 
     def _quiet_steps(self, n: int) -> int:
         """How many of the next ``n`` steps no pre-step hook acts at (a hook without
@@ -166,14 +184,14 @@ class SimRobot:
             ``(ticks, code, kernel_code, state)``: the ticks completed (fewer than
             ``n`` with ``DONE`` when a fault hook acts at the next step), the
             :mod:`sim.control_cycle` stop code (``NOT_SUPPORTED``: nothing ran, the
-            world needs its Python step: a fault hook acting now, drones, substeps,
+            world needs its Python step: a fault hook acting now, substeps,
             a falling payload; a paced world waits for the wall clock after the
             batch), the controller kernel's code for
             ``NEEDS_PYTHON``, and the state read after the last completed tick (None if
             none ran).
         """
         w = self.world
-        n = min(n, self._quiet_steps(n), self._steps_before_drones(n))
+        n = min(n, self._quiet_steps(n), self._steps_to_drones(n))
         if (
             n <= 0
             or w.substeps != 1
@@ -223,6 +241,8 @@ class SimRobot:
         w._first_kick = bool(first_kick[0])
         self._age = float(measured[0])
         self._sample_number = int(measured[1])
+        if done:
+            self._drones_after_batch()
         if done and w.real_time_pacing > 0.0:
             w._pace()  # the batch ran at once: wait for the wall clock
         return done, code, kernel_code, (self._state(w._now) if done else None)

@@ -11,7 +11,8 @@ and the monitor's timer.
 
 :func:`build_cycle_program` returns None when the context needs the Python
 ticks: a tension solver other than the compiled one. (The backend decides for
-its own side: the simulator runs the Python ticks where its drones step.)
+its own side: the simulator ends a batch at each drone step and steps its drones
+in Python after it.)
 """
 
 from __future__ import annotations

@@ -336,7 +336,7 @@ class Executor:
             if self._run_compiled is not None:
                 ticks, f = self._compiled_ticks(n - done)
                 done, fault = done + ticks, fault or f
-            if done < n:  # a tick only Python runs (a drone step, a fault hook acting)
+            if done < n:  # a tick only Python runs (a fault hook acting, an OSQP fallback)
                 f = self._control_tick()
                 done, fault = done + 1, fault or f
         return fault

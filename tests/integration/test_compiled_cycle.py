@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 from cubix_mission.backends import backend_for_mission
 from cubix_mission.faults import parse_inject
@@ -63,8 +64,12 @@ def run(path: Path, how: str, inject: tuple[str, ...] = (), pacing: float = 0.0)
 
     class Recorder:
         def tick(self, ctx, cmd):
+            fleet = world._fleet  # the drones, where a mission flies them
+            drones = [d.position_in_world for d in fleet.drones.values()] if fleet else []
             trajectory.append(
-                np.concatenate([[world.now()], world.position, world.rotation.ravel(), world.L0])
+                np.concatenate(
+                    [[world.now()], world.position, world.rotation.ravel(), world.L0, *drones]
+                )
             )
 
         def step_event(self, *args):
@@ -84,9 +89,12 @@ def assert_same(a, b):
         (r["name"], r["status"], r["t_end"]) for r in rb.steps
     ]
     assert [(f.kind, f.t) for f in ra.faults] == [(f.kind, f.t) for f in rb.faults]
-    assert ea == eb
+    # the first difference only (a diff of whole event lists takes pytest a minute)
+    first = next((k for k, (a, b) in enumerate(zip(ea, eb, strict=False)) if a != b), None)
+    assert first is None and len(ea) == len(eb), (first, len(ea), len(eb))
     assert ta.shape == tb.shape
-    assert np.max(np.abs(ta - tb)) <= 1e-9
+    diff = float(np.max(np.abs(ta - tb)))
+    assert diff <= 1e-9
 
 
 @pytest.mark.parametrize("name", ["outdoor_trees", "frame_8wire"])
@@ -97,6 +105,30 @@ def test_compiled_cycles_reproduce_the_python_ticks(name):
     # (nearly) every tick ran compiled
     ticks = round(batched[1].duration * 1000)
     assert batched[3].compiled_ticks > 0.95 * ticks
+    assert_same(batched, python)
+
+
+def test_drone_steps_between_compiled_batches_give_the_python_run(tmp_path):
+    """With drones the batches end at each drone step (10 ms), whose wire wraps, drone
+    dynamics and contacts step in Python: the first 8 s of a deploy (takeoff, the
+    carried wire paying out behind the drone) are the Python ticks' to the bit."""
+    doc = yaml.safe_load((MISSIONS / "flying_anchors.yaml").read_text())
+    for key in ("wires", "drones"):
+        doc[key] = doc[key][:1]
+    doc["environment"]["pillars"] = doc["environment"]["pillars"][:1]
+    deploy = doc["steps"][0]["parallel"]["steps"][0]["deploy_anchor"]
+    deploy.pop("retries")
+    deploy.update(timeout=8.0, on_failure="abort")  # ends the run in the approach
+    doc["steps"] = [{"deploy_anchor": deploy}]
+    path = tmp_path / "deploy.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    batched, python = run(path, "batched"), run(path, "python")
+    assert batched[1].outcome.value == "failed" and "timed out" in batched[1].message
+    assert batched[3].compiled_ticks > 0.95 * round(batched[1].duration * 1000)
+    trajectory = batched[0]  # t, body position, rotation, free lengths, drone position
+    climbed = trajectory[:, -1].max() - trajectory[0, -1]
+    paid_out = trajectory[:, 13].max() - trajectory[0, 13]  # its wire, on winch 0
+    assert climbed > 0.5 and paid_out > 0.1
     assert_same(batched, python)
 
 
