@@ -28,6 +28,13 @@ from collections.abc import Callable
 from typing import Any
 
 from cubix_mission.errors import ConfigError, LogError
+from cubix_mission.schemas.fast_check import (
+    _ANNOTATIONS,
+    _FAST_TYPES,
+    _TYPES,
+    _json_equal,
+    compile_valid,
+)
 
 try:  # the fast parser (a dependency); the standard library otherwise
     import orjson
@@ -38,36 +45,6 @@ __all__ = ["MAX_DEPTH", "Validator", "compile_schema", "loads_json", "json_depth
 
 #: Deepest nesting of arrays and objects accepted in a message, metadata value or schema.
 MAX_DEPTH = 64
-_ANNOTATIONS = frozenset(
-    {
-        "$schema",
-        "$id",
-        "$comment",
-        "title",
-        "description",
-        "default",
-        "examples",
-        "deprecated",
-        "readOnly",
-        "writeOnly",
-        "contentEncoding",
-        "contentMediaType",
-        "format",  # an annotation in draft 2020-12 unless a vocabulary asserts it
-    }
-)
-_TYPES = {
-    "object": lambda v: isinstance(v, dict),
-    "array": lambda v: isinstance(v, list),
-    "string": lambda v: isinstance(v, str),
-    "boolean": lambda v: isinstance(v, bool),
-    "null": lambda v: v is None,
-    # the log stores NaN and infinities as null (see the module docstring)
-    "number": lambda v: v is None or (isinstance(v, int | float) and not isinstance(v, bool)),
-    "integer": lambda v: (
-        isinstance(v, int) and not isinstance(v, bool) or isinstance(v, float) and v.is_integer()
-    ),
-}
-
 Path = tuple[str | int, ...]
 Errors = list[tuple[Path, str]]
 Check = Callable[[Any, Path, Errors], None]
@@ -129,19 +106,6 @@ def field_path(path: Path) -> str:
     return out or "<message>"
 
 
-def _json_equal(a: Any, b: Any) -> bool:
-    """JSON equality: booleans are not numbers, 1 == 1.0, containers element-wise."""
-    if isinstance(a, bool) or isinstance(b, bool):
-        return type(a) is type(b) and a == b
-    if isinstance(a, list) and isinstance(b, list):
-        return len(a) == len(b) and all(_json_equal(x, y) for x, y in zip(a, b, strict=True))
-    if isinstance(a, dict) and isinstance(b, dict):
-        return a.keys() == b.keys() and all(_json_equal(a[k], b[k]) for k in a)
-    if isinstance(a, int | float) and isinstance(b, int | float):
-        return a == b
-    return type(a) is type(b) and a == b
-
-
 def _short(value: Any) -> str:
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
@@ -153,11 +117,21 @@ class Validator:
     Build it with :func:`compile_schema`; :meth:`errors` lists how a value breaks it.
     """
 
-    def __init__(self, check: Check):
+    def __init__(self, check: Check, valid: Callable[[Any], bool] | None = None):
         self._check = check
+        self._valid = valid
+
+    def is_valid(self, value: Any) -> bool:
+        """Whether ``value`` meets the schema: :meth:`errors` is empty (a check that
+        stops at the first violation and builds no paths or messages)."""
+        if self._valid is None:
+            return not self.errors(value)
+        return self._valid(value)
 
     def errors(self, value: Any) -> list[tuple[str, str]]:
         """``(field path, what is wrong)`` for every violation, in schema order."""
+        if self._valid is not None and self._valid(value):
+            return []  # the common case, decided by the fast check
         out: Errors = []
         self._check(value, (), out)
         return [(field_path(p), m) for p, m in out]
@@ -170,7 +144,8 @@ def compile_schema(schema: Any, name: str = "schema") -> Validator:
         LogError: ``schema`` is not a schema, nests more than :data:`MAX_DEPTH`
             levels, or uses a keyword outside the supported vocabulary.
     """
-    return Validator(_compile(schema, name, "", 0))
+    check = _compile(schema, name, "", 0)  # validates the schema itself first
+    return Validator(check, compile_valid(schema))
 
 
 def _fail(name: str, where: str, what: str) -> LogError:
@@ -264,13 +239,6 @@ def _additional(spec: Any, schema: dict, name: str, where: str, depth: int) -> C
     if "properties" in schema:
         return None
     return _properties({}, {"additionalProperties": spec}, name, where, depth)
-
-
-_FAST_TYPES = {  # Python types of the parsed JSON that pass a plain {"type": ...} item schema
-    "number": frozenset({int, float, type(None)}),
-    "string": frozenset({str}),
-    "boolean": frozenset({bool}),
-}
 
 
 def _items(spec: Any, schema: dict, name: str, where: str, depth: int) -> Check:
