@@ -107,11 +107,7 @@ class SimRobot:
         if self.filter is not None:
             self.filter.estimate_into(now, body)
         self._age = now - float(sample[0])
-        self._lengths, self._rates = w.encoder_readings()
-        k = w.winches.kernel_params  # the driver's drum law (the description's)
-        paid_out_from_encoder(
-            self._lengths, self._rates, k[P_RADIUS], k[P_MODEL_GROWTH], k[P_CAPACITY]
-        )
+        self._read_encoders()
         self._currents = w.current_sensor.measure(w.winches.currents)
         return self._state(now)
 
@@ -147,14 +143,23 @@ class SimRobot:
         encoders read again after it (a wire caught or let go round a pillar moves its
         length between the free wire and the encoder offset), so the state is
         :meth:`read`'s after a Python step to the bit. The odometry sample and the
-        measured currents of that step do not depend on the drones."""
+        measured currents of that step do not depend on the drones. (A batch that stops
+        there for Python, ``NEEDS_PYTHON``, ran the next tick's controller on the
+        encoders read before the drone step; they differ from those after it only when
+        the step catches or lets go a wire, and then by rounding.)"""
         w = self.world
         fleet = w._fleet
         if fleet is None or not fleet.due(w._k):
             return
         fleet.step()
+        self._read_encoders()
+
+    def _read_encoders(self) -> None:
+        """Paid-out lengths and rates from the encoders, through the driver's drum law
+        (the description's)."""
+        w = self.world
         self._lengths, self._rates = w.encoder_readings()
-        k = w.winches.kernel_params  # the driver's drum law (the description's)
+        k = w.winches.kernel_params
         paid_out_from_encoder(
             self._lengths, self._rates, k[P_RADIUS], k[P_MODEL_GROWTH], k[P_CAPACITY]
         )
