@@ -16,7 +16,7 @@ import math
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["compile_valid"]
+__all__ = ["compile_valid", "plain_types"]
 
 _ANNOTATIONS = frozenset(
     {
@@ -46,13 +46,6 @@ _TYPES = {
     "integer": lambda v: (
         isinstance(v, int) and not isinstance(v, bool) or isinstance(v, float) and v.is_integer()
     ),
-}
-
-
-_FAST_TYPES = {  # Python types of the parsed JSON that pass a plain {"type": ...} item schema
-    "number": frozenset({int, float, type(None)}),
-    "string": frozenset({str}),
-    "boolean": frozenset({bool}),
 }
 
 
@@ -125,7 +118,7 @@ def _vector_valid(schema: dict, general: Valid) -> Valid:
     low = int(schema.get("minItems", 0))
     high = int(schema["maxItems"]) if "maxItems" in schema else math.inf
     items = schema.get("items", True)
-    sub, types = compile_valid(items), _plain_types(items)
+    sub, types = compile_valid(items), plain_types(items)
 
     def valid(value: Any) -> bool:
         if type(value) is not list:
@@ -139,29 +132,34 @@ def _vector_valid(schema: dict, general: Valid) -> Valid:
     return valid
 
 
-def _plain_types(schema: Any) -> frozenset | None:
-    """The types a schema of a ``type`` alone passes by type (None: another schema)."""
+def _type_set(names: Any) -> frozenset:
+    """The Python types that pass ``type: names`` by their type alone."""
+    names = [names] if isinstance(names, str) else names
+    return frozenset().union(*(_TYPE_SETS[n] for n in names))
+
+
+def plain_types(schema: Any) -> frozenset | None:
+    """The types a schema of a ``type`` alone passes by type (None: another schema;
+    also the reporting check's shortcut for a vector of numbers)."""
     if (
         not isinstance(schema, dict)
         or "type" not in schema
         or set(schema) - _ANNOTATIONS - {"type"}
     ):
         return None
-    names = [schema["type"]] if isinstance(schema["type"], str) else schema["type"]
-    return frozenset().union(*(_TYPE_SETS[n] for n in names))
+    return _type_set(schema["type"])
 
 
 def _type_valid(spec: Any, schema: dict) -> Valid:
-    names = [spec] if isinstance(spec, str) else spec
-    fast = frozenset().union(*(_TYPE_SETS[n] for n in names))
-    tests = [_TYPES[n] for n in names]
+    fast = _type_set(spec)
+    tests = [_TYPES[n] for n in ([spec] if isinstance(spec, str) else spec)]
     return lambda v: type(v) in fast or any(t(v) for t in tests)
 
 
 def _properties_valid(spec: dict, schema: dict) -> Valid:
     props = {k: compile_valid(s) for k, s in spec.items()}
     # fields a value's type alone passes skip their check (most fields of a message)
-    by_type = {k: t for k, t in ((k, _plain_types(s)) for k, s in spec.items()) if t is not None}
+    by_type = {k: t for k, t in ((k, plain_types(s)) for k, s in spec.items()) if t is not None}
     required = schema.get("required", [])
     extra = schema.get("additionalProperties", True)
     extra_valid = None if extra is True or extra is False else compile_valid(extra)
@@ -200,10 +198,7 @@ def _additional_valid(spec: Any, schema: dict) -> Valid | None:
 
 
 def _items_valid(spec: Any, schema: dict) -> Valid:
-    sub = compile_valid(spec)
-    plain = isinstance(spec, dict) and not set(spec) - _ANNOTATIONS - {"type"}
-    kind = spec.get("type") if plain else None  # type: ignore[union-attr]
-    fast = _FAST_TYPES.get(kind) if isinstance(kind, str) else None
+    sub, fast = compile_valid(spec), plain_types(spec)
 
     def valid(value: Any) -> bool:
         if not isinstance(value, list):

@@ -30,10 +30,10 @@ from typing import Any
 from cubix_mission.errors import ConfigError, LogError
 from cubix_mission.schemas.fast_check import (
     _ANNOTATIONS,
-    _FAST_TYPES,
     _TYPES,
     _json_equal,
     compile_valid,
+    plain_types,
 )
 
 try:  # the fast parser (a dependency); the standard library otherwise
@@ -117,20 +117,18 @@ class Validator:
     Build it with :func:`compile_schema`; :meth:`errors` lists how a value breaks it.
     """
 
-    def __init__(self, check: Check, valid: Callable[[Any], bool] | None = None):
+    def __init__(self, check: Check, valid: Callable[[Any], bool]):
         self._check = check
         self._valid = valid
 
     def is_valid(self, value: Any) -> bool:
         """Whether ``value`` meets the schema: :meth:`errors` is empty (a check that
         stops at the first violation and builds no paths or messages)."""
-        if self._valid is None:
-            return not self.errors(value)
         return self._valid(value)
 
     def errors(self, value: Any) -> list[tuple[str, str]]:
         """``(field path, what is wrong)`` for every violation, in schema order."""
-        if self._valid is not None and self._valid(value):
+        if self._valid(value):
             return []  # the common case, decided by the fast check
         out: Errors = []
         self._check(value, (), out)
@@ -243,13 +241,11 @@ def _additional(spec: Any, schema: dict, name: str, where: str, depth: int) -> C
 
 def _items(spec: Any, schema: dict, name: str, where: str, depth: int) -> Check:
     sub = _compile(spec, name, where, depth + 1)
-    plain = isinstance(spec, dict) and not set(spec) - _ANNOTATIONS - {"type"}
-    kind = spec.get("type") if plain else None  # type: ignore[union-attr]
-    fast = _FAST_TYPES.get(kind) if isinstance(kind, str) else None
+    fast = plain_types(spec)
 
     def check(value: Any, path: Path, out: Errors) -> None:
         if isinstance(value, list):
-            if fast is not None and all(type(item) in fast for item in value):
+            if fast is not None and fast.issuperset(map(type, value)):
                 return  # the common case: a vector of numbers
             for k, item in enumerate(value):
                 sub(item, (*path, k), out)
