@@ -13,11 +13,12 @@ from cubix_mission.errors import (
 
 __version__ = "0.1.0"
 
-# before any kernel loads its cache: drop every cache when a kernel's source changed
-# (a cached kernel keeps the machine code of the kernels it calls; compile_cache)
-from cubix_mission.compile_cache import drop_stale_kernels as _drop_stale_kernels  # noqa: E402
+# before any kernel loads its cache: the kernels are cached by the fingerprint of all
+# kernel sources (a cached kernel keeps the machine code of the kernels it calls), in
+# the user's cache directory (every clone and install of the same sources shares it)
+from cubix_mission.compile_cache import use_kernel_cache as _use_kernel_cache  # noqa: E402
 
-_drop_stale_kernels()
+_use_kernel_cache()
 
 __all__ = [
     "__version__",

@@ -108,12 +108,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class _VersionAction(argparse.Action):
-    """``--version``: the version and whether the compiled core is cached."""
+    """``--version``: the version, whether the compiled core is cached, and where."""
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from cubix_mission.compile_cache import compile_notice
+        from cubix_mission.compile_cache import compile_notice, kernel_cache_location
 
-        print(f"cubix-mission {__version__}\n{compile_notice()}")
+        print(f"cubix-mission {__version__}\n{compile_notice()}\n{kernel_cache_location()}")
         parser.exit()
 
 

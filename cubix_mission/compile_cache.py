@@ -1,33 +1,73 @@
-"""Whether the compiled 1 kHz core is in numba's cache (and so, what a first run costs),
-and that no cached kernel is older than a kernel it calls.
+"""Where the compiled 1 kHz core is cached, whether it is (and so, what a first run
+costs), and that no cached kernel is older than a kernel it calls.
 
-The kernels are compiled with ``cache=True``: the first run after an install
-compiles them (tens of seconds on 2 cores, docs/performance.md) and stores the
-machine code next to the modules (``__pycache__``); later runs load it in well
-under a second. :func:`kernels_cached` looks for the cache index of the main
-kernels without compiling anything, so the CLI can say what the wait is for.
+The kernels are compiled with ``cache=True``: the first run compiles them (tens of
+seconds on 2 cores, docs/performance.md) and stores the machine code; later runs
+load it in well under a second. :func:`kernels_cached` looks for the cache index of
+the main kernels without compiling anything, so the CLI can say what the wait is for.
 
-A function's cache entry is keyed by its own file only: a kernel that calls a
+numba keys a function's cache entry by its own file only: a kernel that calls a
 kernel of another module keeps the callee's machine code from when it was
-compiled. Editing ``winch.py`` alone would leave ``control_kernels`` and
-``sim.control_cycle`` running the old winch law with no error (an install rewrites
-every file, so users never meet this; developers do). :func:`drop_stale_kernels`,
-called when the package is imported, fingerprints every source file that holds a
-compiled kernel and, when any of them changed since the caches were written,
-removes all of their cache files, so the next run compiles them afresh.
+compiled (edit ``winch.py`` alone and ``control_kernels`` and ``sim.control_cycle``
+would run the old winch law with no error). So the kernels are cached by the
+*fingerprint* of every source file that holds a kernel (:func:`kernel_fingerprint`),
+in a user-wide directory (:func:`kernel_cache_root`: ``$CUBIX_KERNEL_CACHE``, else
+``$XDG_CACHE_HOME/cubix-mission/kernels``, else ``~/.cache/cubix-mission/kernels``),
+one subdirectory per fingerprint. :func:`use_kernel_cache`, called when the package
+is imported, points numba there:
+
+- an edit to any kernel source is a new fingerprint: every kernel compiles afresh,
+  none runs stale code;
+- the same sources, wherever they are (a fresh clone, a reinstall, another virtual
+  environment of the same Python and numba), load the kernels compiled before;
+- the :data:`KEEP` most recently used fingerprints stay (about 7 MB each), older
+  ones are removed.
+
+When that directory cannot be written (or ``CUBIX_KERNEL_CACHE=in-tree``, or the
+user set numba's own ``NUMBA_CACHE_DIR``), numba caches next to the modules
+(``__pycache__``) and :func:`drop_stale_kernels` removes every kernel cache file
+there when the fingerprint changed since they were written.
 """
 
 from __future__ import annotations
 
 import hashlib
+import importlib.abc
+import importlib.util
 import os
+import shutil
+import sys
+import tempfile
+import time
 from pathlib import Path
 
-__all__ = ["kernels_cached", "compile_notice", "drop_stale_kernels", "kernel_sources"]
+__all__ = [
+    "KEEP",
+    "CACHE_ENV",
+    "kernels_cached",
+    "compile_notice",
+    "drop_stale_kernels",
+    "kernel_cache_location",
+    "kernel_cache_root",
+    "kernel_fingerprint",
+    "kernel_sources",
+    "use_kernel_cache",
+]
 
 #: the packages whose modules hold numba kernels (tests: kernels that call them)
 _PACKAGES = ("cubix_mission", "sim", "drone", "tests")
 _STAMP = "compiled-kernels.sha256"
+#: environment variable: the kernel cache's directory, or ``in-tree`` for numba's own
+#: cache next to the modules
+CACHE_ENV = "CUBIX_KERNEL_CACHE"
+#: fingerprints kept in the kernel cache directory, the one in use included
+KEEP = 4
+#: a fingerprint's directory used this recently [s] is never removed (another process
+#: may be running those sources)
+_IN_USE_S = 600.0
+_ROOT = Path(__file__).resolve().parents[1]
+#: (source root, cache directory, fingerprint) while the user-wide cache is in use
+_ACTIVE: tuple[Path, Path, str] | None = None
 
 
 def _index_exists(dispatcher) -> bool:
@@ -62,9 +102,19 @@ def compile_notice() -> str:
     )
 
 
+def kernel_cache_location() -> str:
+    """One line for the console: where the kernels are cached."""
+    active = _ACTIVE
+    if active is not None:
+        return f"kernel cache: {active[1]} (shared by every copy of these sources)"
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return f"kernel cache: numba's, in NUMBA_CACHE_DIR ({os.environ['NUMBA_CACHE_DIR']})"
+    return "kernel cache: numba's, next to the modules (__pycache__)"
+
+
 def kernel_sources(root: Path | None = None) -> list[Path]:
     """The source files of the kernel packages that define numba kernels, sorted."""
-    root = Path(__file__).resolve().parents[1] if root is None else root
+    root = _ROOT if root is None else root
     out = []
     for package in _PACKAGES:
         for path in sorted((root / package).rglob("*.py")):
@@ -76,18 +126,185 @@ def kernel_sources(root: Path | None = None) -> list[Path]:
     return out
 
 
-def drop_stale_kernels(root: Path | None = None) -> bool:
-    """Remove every kernel cache file when a kernel source changed since the caches
-    were stamped (module docstring); True when it removed anything. Never raises: a
-    read-only install keeps its caches as they are."""
-    root = Path(__file__).resolve().parents[1] if root is None else root
+def kernel_fingerprint(root: Path | None = None) -> str:
+    """sha256 of the names and contents of :func:`kernel_sources` (hex).
+
+    Raises:
+        OSError: a source cannot be read.
+    """
+    digest = hashlib.sha256()
+    for path in kernel_sources(root):
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def kernel_cache_root() -> Path | None:
+    """The user-wide kernel cache directory (module docstring), or None for numba's
+    in-tree cache (``CUBIX_KERNEL_CACHE=in-tree`` or empty, or ``NUMBA_CACHE_DIR`` set)."""
+    value = os.environ.get(CACHE_ENV)
+    if value is not None:
+        value = value.strip()
+        return None if value in ("", "in-tree") else Path(value).expanduser()
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return None  # numba's own setting: its cache, where the user put it
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "cubix-mission" / "kernels"
+
+
+def use_kernel_cache(root: Path | None = None, cache_root: Path | None = None) -> Path | None:
+    """Cache the kernels of the sources under ``root`` (the installed packages) by their
+    fingerprint in ``cache_root`` (default :func:`kernel_cache_root`): the directory
+    used, or None when numba caches in-tree (then :func:`drop_stale_kernels` has run).
+    Call it before any kernel module is imported. Never raises."""
+    global _ACTIVE
+    root = _ROOT if root is None else Path(root).resolve()
+    cache_root = kernel_cache_root() if cache_root is None else Path(cache_root)
+    _ACTIVE = None
+    try:
+        fingerprint = kernel_fingerprint(root)
+    except OSError:
+        return None
+    if cache_root is not None:
+        directory = cache_root / fingerprint[:24]
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+            tempfile.TemporaryFile(dir=directory).close()  # writable (and not full)
+            os.utime(directory)  # most recently used
+        except OSError:
+            directory = None
+        if directory is not None:
+            _ACTIVE = (root, directory, fingerprint)
+            if _locator_hook():
+                _prune(cache_root, directory)
+                return directory
+    _ACTIVE = None
+    drop_stale_kernels(root, fingerprint)
+    return None
+
+
+def _locator_hook() -> bool:
+    """Have numba look up our kernels' caches with the fingerprint locator: at once when
+    numba is loaded, else right after its caching module loads (``import cubix_mission``
+    stays free of numba: the light commands do not pay its 0.4 s). False when this numba
+    has no locator list to join (then the in-tree cache is used)."""
+    caching = sys.modules.get("numba.core.caching")
+    if caching is not None:
+        return _install_locator(caching)
+    if not any(isinstance(f, _AfterNumbaCaching) for f in sys.meta_path):
+        sys.meta_path.insert(0, _AfterNumbaCaching())
+    return True
+
+
+def _in_tree() -> None:
+    """Fall back to numba's in-tree cache, its stale kernels dropped."""
+    global _ACTIVE
+    if _ACTIVE is not None:
+        root, _, fingerprint = _ACTIVE
+        _ACTIVE = None
+        drop_stale_kernels(root, fingerprint)
+
+
+def _install_locator(caching) -> bool:
+    """Put the fingerprint locator first in numba's cache locators (once); when this numba
+    has no locator list to join, fall back to the in-tree cache."""
+    impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
+    locators = getattr(impl, "_locator_classes", None)
+    if not isinstance(locators, list) or not hasattr(caching, "_CacheLocator"):
+        _in_tree()  # pragma: no cover - depends on numba's internals
+        return False
+    if not any(c.__name__ == "_FingerprintLocator" for c in locators):
+        locators.insert(0, _fingerprint_locator_class(caching._CacheLocator))
+    return True
+
+
+class _AfterNumbaCaching(importlib.abc.MetaPathFinder):
+    """Finds ``numba.core.caching`` as the other finders do and, once the module has
+    run, installs the fingerprint locator (before any kernel is decorated: numba picks
+    a kernel's locator then). Removes itself."""
+
+    def find_spec(self, name, path=None, target=None):
+        if name != "numba.core.caching":
+            return None
+        if self in sys.meta_path:
+            sys.meta_path.remove(self)
+        spec = importlib.util.find_spec(name)
+        if spec is None or spec.loader is None:  # pragma: no cover - a broken numba
+            return spec
+        exec_module = spec.loader.exec_module
+
+        def exec_and_install(module) -> None:
+            exec_module(module)
+            if _ACTIVE is not None:
+                _install_locator(module)  # else (or when it cannot): the in-tree cache
+
+        spec.loader.exec_module = exec_and_install
+        return spec
+
+
+def _fingerprint_locator_class(base: type) -> type:
+    """numba's cache locator (a subclass of numba's ``_CacheLocator``, ``base``) for the
+    kernels of :data:`_PACKAGES` under the active root: the fingerprint's directory, the
+    fingerprint as every source's stamp."""
+
+    class _FingerprintLocator(base):
+        def __init__(self, py_func, path: str, stamp: str):
+            self._lineno = py_func.__code__.co_firstlineno
+            self._path, self._stamp = path, stamp
+
+        def get_cache_path(self) -> str:
+            return self._path
+
+        def get_source_stamp(self) -> str:
+            return self._stamp
+
+        def get_disambiguator(self) -> str:
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            active = _ACTIVE
+            if active is None:
+                return None
+            root, directory, stamp = active
+            try:
+                relative = Path(py_file).resolve().relative_to(root)
+            except (ValueError, OSError):
+                return None  # not one of ours: numba's own locators decide
+            if len(relative.parts) < 2 or relative.parts[0] not in _PACKAGES:
+                return None
+            self = cls(py_func, str(directory.joinpath(*relative.parts[:-1])), stamp)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None
+            return self
+
+    return _FingerprintLocator
+
+
+def _prune(cache_root: Path, current: Path) -> None:
+    """Remove the fingerprint directories beyond the :data:`KEEP` most recently used
+    (never ``current`` nor one used in the last :data:`_IN_USE_S`)."""
+    try:
+        entries = [(p.stat().st_mtime, p) for p in cache_root.iterdir() if p.is_dir()]
+    except OSError:
+        return
+    entries.sort(reverse=True)
+    now = time.time()
+    for mtime, path in entries[KEEP:]:
+        if path != current and now - mtime > _IN_USE_S:
+            shutil.rmtree(path, ignore_errors=True)
+
+
+def drop_stale_kernels(root: Path | None = None, fingerprint: str | None = None) -> bool:
+    """Remove every in-tree kernel cache file when a kernel source changed since the
+    caches were stamped (module docstring); True when it removed anything. Never
+    raises: a read-only install keeps its caches as they are."""
+    root = _ROOT if root is None else root
     try:
         sources = kernel_sources(root)
-        digest = hashlib.sha256()
-        for path in sources:
-            digest.update(path.name.encode())
-            digest.update(path.read_bytes())
-        fingerprint = digest.hexdigest()
+        fingerprint = kernel_fingerprint(root) if fingerprint is None else fingerprint
         stamp = root / "cubix_mission" / "__pycache__" / _STAMP
         if stamp.is_file() and stamp.read_text().strip() == fingerprint:
             return False

@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -28,7 +29,26 @@ def test_an_empty_cache_is_reported_as_a_compile_to_come(tmp_path):
     ).stdout
     assert out.splitlines()[0].startswith("cubix-mission ")
     assert "not cached yet" in out
+    assert f"kernel cache: numba's, in NUMBA_CACHE_DIR ({tmp_path})" in out
     assert not list(tmp_path.rglob("*.nbc"))  # asking compiles nothing
+
+
+def test_version_names_the_fingerprint_directory_of_a_new_kernel_cache(tmp_path):
+    from cubix_mission.compile_cache import CACHE_ENV, kernel_fingerprint
+
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    env[CACHE_ENV] = str(tmp_path)
+    out = subprocess.run(
+        [sys.executable, "-m", "cubix_mission.launcher", "--version"],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    ).stdout
+    assert "not cached yet" in out
+    directory = tmp_path / kernel_fingerprint()[:24]
+    assert f"kernel cache: {directory} (shared by every copy of these sources)" in out
+    assert [p.name for p in tmp_path.iterdir()] == [directory.name]
 
 
 def test_once_the_kernels_ran_they_are_reported_cached():
@@ -80,3 +100,134 @@ def test_a_changed_kernel_source_drops_every_kernel_cache(tmp_path):
     callee.write_text("@njit\ndef g(): return 1\n")  # only the callee's file changes
     assert drop_stale_kernels(tmp_path)
     assert [p.exists() for p in made] == [False, False, False, True]
+
+
+# -- the user-wide cache, keyed by the fingerprint of every kernel source -----------------
+
+_PROBE = """
+import json, sys
+if sys.argv[2] == "numba first":
+    import numba  # noqa: F401  (the locator then goes in at once, not on numba's import)
+from cubix_mission.compile_cache import use_kernel_cache
+used = use_kernel_cache(root=".", cache_root=sys.argv[1])
+import tests.kern as k
+value = k.f(1.0)
+print(json.dumps({
+    "dir": None if used is None else str(used),
+    "value": value,
+    "hits": sum(k.f.stats.cache_hits.values()),
+    "misses": sum(k.f.stats.cache_misses.values()),
+    "path": k.f._cache._cache_path,
+}))
+"""
+
+
+def _clone(directory, offset: int = 1) -> None:
+    """A source tree with two kernel files: ``tests.kern.f`` and a kernel it does not call."""
+    package = directory / "tests"
+    package.mkdir(parents=True)
+    (package / "__init__.py").write_text("")
+    (package / "kern.py").write_text(
+        f"from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + {offset}\n"
+    )
+    (package / "other.py").write_text(
+        "from numba import njit\n\n\n@njit(cache=True)\ndef g(x):\n    return 2 * x\n"
+    )
+
+
+def _probe(clone, cache, order: str = "cubix first") -> dict:
+    import json
+
+    done = subprocess.run(
+        [sys.executable, "-c", _PROBE, str(cache), order],
+        cwd=clone,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout)
+
+
+def test_clones_of_the_same_sources_share_kernels_and_any_kernel_edit_compiles_afresh(tmp_path):
+    cache = tmp_path / "cache"
+    a, b = tmp_path / "a", tmp_path / "b"
+    _clone(a)
+    _clone(b)
+    first = _probe(a, cache)
+    assert (first["value"], first["hits"], first["misses"]) == (2.0, 0, 1)
+    assert first["path"] == str(Path(first["dir"]) / "tests")  # in the fingerprint's dir
+    # another clone of the same sources, numba loaded before or after the package
+    for order in ("cubix first", "numba first"):
+        again = _probe(b, cache, order)
+        assert (again["dir"], again["value"], again["hits"], again["misses"]) == (
+            first["dir"],
+            2.0,
+            1,
+            0,
+        )
+    # an edit to a kernel file f does not call: numba alone would load f from its cache
+    # (its own file did not change); the fingerprint compiles every kernel afresh
+    (b / "tests" / "other.py").write_text((b / "tests" / "other.py").read_text() + "\n# x\n")
+    edited = _probe(b, cache)
+    assert edited["dir"] != first["dir"]
+    assert (edited["hits"], edited["misses"]) == (0, 1)
+    (b / "tests" / "kern.py").write_text(
+        (b / "tests" / "kern.py").read_text().replace("x + 1", "x + 2")
+    )
+    assert _probe(b, cache)["value"] == 3.0
+    assert _probe(a, cache)["hits"] == 1  # the first clone's kernels are still there
+
+
+def test_an_unwritable_cache_directory_falls_back_to_the_in_tree_cache(tmp_path):
+    a = tmp_path / "a"
+    _clone(a)
+    not_a_directory = tmp_path / "file"
+    not_a_directory.write_text("")
+    got = _probe(a, not_a_directory)
+    assert got["dir"] is None and got["value"] == 2.0
+    assert got["path"] == str(a / "tests" / "__pycache__")
+
+
+def test_only_the_most_recently_used_fingerprints_are_kept(tmp_path):
+    import time
+
+    from cubix_mission.compile_cache import KEEP, use_kernel_cache
+
+    a, cache = tmp_path / "a", tmp_path / "cache"
+    _clone(a)
+    now = time.time()
+    # used in the last minutes (another process may be running those sources): kept,
+    # even beyond the KEEP most recent; used hours ago and beyond them: removed
+    recent = [cache / f"recent{i}" for i in range(KEEP)]
+    old = [cache / f"old{i}" for i in range(3)]
+    for path, age in [
+        *((p, 10.0 * (i + 1)) for i, p in enumerate(recent)),
+        *((p, 3600.0 * (i + 1)) for i, p in enumerate(old)),
+    ]:
+        path.mkdir(parents=True)
+        os.utime(path, (now - age,) * 2)
+    try:
+        used = use_kernel_cache(root=a, cache_root=cache)
+    finally:
+        use_kernel_cache()  # this session's sources again
+    assert used is not None and used.parent == cache
+    kept = sorted(p.name for p in cache.iterdir())
+    assert kept == sorted([used.name, *(p.name for p in recent)])
+
+
+def test_where_the_kernel_cache_is(monkeypatch, tmp_path):
+    from cubix_mission.compile_cache import CACHE_ENV, kernel_cache_root
+
+    for name in (CACHE_ENV, "NUMBA_CACHE_DIR", "XDG_CACHE_HOME"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path))
+    assert kernel_cache_root() == tmp_path / ".cache" / "cubix-mission" / "kernels"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert kernel_cache_root() == tmp_path / "xdg" / "cubix-mission" / "kernels"
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "numba"))  # numba's own choice
+    assert kernel_cache_root() is None
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "mine"))
+    assert kernel_cache_root() == tmp_path / "mine"
+    monkeypatch.setenv(CACHE_ENV, "in-tree")
+    assert kernel_cache_root() is None
