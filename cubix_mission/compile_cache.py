@@ -10,16 +10,18 @@ numba keys a function's cache entry by its own file only: a kernel that calls a
 kernel of another module keeps the callee's machine code from when it was
 compiled (edit ``winch.py`` alone and ``control_kernels`` and ``sim.control_cycle``
 would run the old winch law with no error). So the kernels are cached by the
-*fingerprint* of every source file that holds a kernel (:func:`kernel_fingerprint`),
+*fingerprint* of every installed source file that holds a kernel
+(:func:`kernel_fingerprint`; a test kernel also by the tests' kernel sources),
 in a user-wide directory (:func:`kernel_cache_root`: ``$CUBIX_KERNEL_CACHE``, else
 ``$XDG_CACHE_HOME/cubix-mission/kernels``, else ``~/.cache/cubix-mission/kernels``),
 one subdirectory per fingerprint. :func:`use_kernel_cache`, called when the package
 is imported, points numba there:
 
-- an edit to any kernel source is a new fingerprint: every kernel compiles afresh,
-  none runs stale code;
-- the same sources, wherever they are (a fresh clone, a reinstall, another virtual
-  environment of the same Python and numba), load the kernels compiled before;
+- an edit to any installed kernel source is a new fingerprint: every kernel compiles
+  afresh, none runs stale code (an edit to a test kernel's: the test kernels do);
+- the same sources, wherever they are (a fresh clone, ``pip install .`` and the
+  source tree it came from, a reinstall, another virtual environment of the same
+  Python and numba), load the kernels compiled before;
 - the :data:`KEEP` most recently used fingerprints stay (about 7 MB each), older
   ones are removed.
 
@@ -56,6 +58,9 @@ __all__ = [
 
 #: the packages whose modules hold numba kernels (tests: kernels that call them)
 _PACKAGES = ("cubix_mission", "sim", "drone", "tests")
+#: the installed ones (the cache directory's fingerprint: an installed copy and its
+#: source tree share it; ``tests`` kernels are stamped with their own sources too)
+_PRODUCT = _PACKAGES[:3]
 _STAMP = "compiled-kernels.sha256"
 #: environment variable: the kernel cache's directory, or ``in-tree`` for numba's own
 #: cache next to the modules
@@ -66,8 +71,9 @@ KEEP = 4
 #: may be running those sources)
 _IN_USE_S = 600.0
 _ROOT = Path(__file__).resolve().parents[1]
-#: (source root, cache directory, fingerprint) while the user-wide cache is in use
-_ACTIVE: tuple[Path, Path, str] | None = None
+#: (source root, cache directory, fingerprint, fingerprint with the tests' kernels)
+#: while the user-wide cache is in use
+_ACTIVE: tuple[Path, Path, str, str] | None = None
 
 
 def _index_exists(dispatcher) -> bool:
@@ -112,11 +118,11 @@ def kernel_cache_location() -> str:
     return "kernel cache: numba's, next to the modules (__pycache__)"
 
 
-def kernel_sources(root: Path | None = None) -> list[Path]:
+def kernel_sources(root: Path | None = None, packages: tuple = _PACKAGES) -> list[Path]:
     """The source files of the kernel packages that define numba kernels, sorted."""
     root = _ROOT if root is None else root
     out = []
-    for package in _PACKAGES:
+    for package in packages:
         for path in sorted((root / package).rglob("*.py")):
             try:
                 if b"njit" in path.read_bytes():
@@ -126,14 +132,14 @@ def kernel_sources(root: Path | None = None) -> list[Path]:
     return out
 
 
-def kernel_fingerprint(root: Path | None = None) -> str:
-    """sha256 of the names and contents of :func:`kernel_sources` (hex).
+def kernel_fingerprint(root: Path | None = None, packages: tuple = _PRODUCT) -> str:
+    """sha256 of the names and contents of :func:`kernel_sources` of ``packages`` (hex).
 
     Raises:
         OSError: a source cannot be read.
     """
     digest = hashlib.sha256()
-    for path in kernel_sources(root):
+    for path in kernel_sources(root, packages):
         digest.update(path.name.encode())
         digest.update(path.read_bytes())
     return digest.hexdigest()
@@ -163,6 +169,7 @@ def use_kernel_cache(root: Path | None = None, cache_root: Path | None = None) -
     _ACTIVE = None
     try:
         fingerprint = kernel_fingerprint(root)
+        with_tests = kernel_fingerprint(root, _PACKAGES)
     except OSError:
         return None
     if cache_root is not None:
@@ -174,12 +181,12 @@ def use_kernel_cache(root: Path | None = None, cache_root: Path | None = None) -
         except OSError:
             directory = None
         if directory is not None:
-            _ACTIVE = (root, directory, fingerprint)
+            _ACTIVE = (root, directory, fingerprint, with_tests)
             if _locator_hook():
                 _prune(cache_root, directory)
                 return directory
     _ACTIVE = None
-    drop_stale_kernels(root, fingerprint)
+    drop_stale_kernels(root, with_tests)
     return None
 
 
@@ -200,9 +207,9 @@ def _in_tree() -> None:
     """Fall back to numba's in-tree cache, its stale kernels dropped."""
     global _ACTIVE
     if _ACTIVE is not None:
-        root, _, fingerprint = _ACTIVE
+        root, *_, with_tests = _ACTIVE
         _ACTIVE = None
-        drop_stale_kernels(root, fingerprint)
+        drop_stale_kernels(root, with_tests)
 
 
 def _install_locator(caching) -> bool:
@@ -245,7 +252,8 @@ class _AfterNumbaCaching(importlib.abc.MetaPathFinder):
 def _fingerprint_locator_class(base: type) -> type:
     """numba's cache locator (a subclass of numba's ``_CacheLocator``, ``base``) for the
     kernels of :data:`_PACKAGES` under the active root: the fingerprint's directory, the
-    fingerprint as every source's stamp."""
+    fingerprint as every installed source's stamp (a test kernel's: the fingerprint
+    with the tests' kernel sources)."""
 
     class _FingerprintLocator(base):
         def __init__(self, py_func, path: str, stamp: str):
@@ -266,13 +274,14 @@ def _fingerprint_locator_class(base: type) -> type:
             active = _ACTIVE
             if active is None:
                 return None
-            root, directory, stamp = active
+            root, directory, product, with_tests = active
             try:
                 relative = Path(py_file).resolve().relative_to(root)
             except (ValueError, OSError):
                 return None  # not one of ours: numba's own locators decide
             if len(relative.parts) < 2 or relative.parts[0] not in _PACKAGES:
                 return None
+            stamp = with_tests if relative.parts[0] not in _PRODUCT else product
             self = cls(py_func, str(directory.joinpath(*relative.parts[:-1])), stamp)
             try:
                 self.ensure_cache_path()
@@ -304,7 +313,8 @@ def drop_stale_kernels(root: Path | None = None, fingerprint: str | None = None)
     root = _ROOT if root is None else root
     try:
         sources = kernel_sources(root)
-        fingerprint = kernel_fingerprint(root) if fingerprint is None else fingerprint
+        if fingerprint is None:
+            fingerprint = kernel_fingerprint(root, _PACKAGES)
         stamp = root / "cubix_mission" / "__pycache__" / _STAMP
         if stamp.is_file() and stamp.read_text().strip() == fingerprint:
             return False

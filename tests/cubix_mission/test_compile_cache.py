@@ -110,29 +110,36 @@ if sys.argv[2] == "numba first":
     import numba  # noqa: F401  (the locator then goes in at once, not on numba's import)
 from cubix_mission.compile_cache import use_kernel_cache
 used = use_kernel_cache(root=".", cache_root=sys.argv[1])
-import tests.kern as k
-value = k.f(1.0)
+import sim.kern
+kernels = [sim.kern.f]
+try:
+    import tests.tk
+    kernels.append(tests.tk.h)
+except ImportError:  # an installed copy: no tests
+    pass
 print(json.dumps({
     "dir": None if used is None else str(used),
-    "value": value,
-    "hits": sum(k.f.stats.cache_hits.values()),
-    "misses": sum(k.f.stats.cache_misses.values()),
-    "path": k.f._cache._cache_path,
+    "values": [k(1.0) for k in kernels],
+    "hits": [sum(k.stats.cache_hits.values()) for k in kernels],
+    "path": sim.kern.f._cache._cache_path,
 }))
 """
 
 
-def _clone(directory, offset: int = 1) -> None:
-    """A source tree with two kernel files: ``tests.kern.f`` and a kernel it does not call."""
-    package = directory / "tests"
-    package.mkdir(parents=True)
-    (package / "__init__.py").write_text("")
-    (package / "kern.py").write_text(
-        f"from numba import njit\n\n\n@njit(cache=True)\ndef f(x):\n    return x + {offset}\n"
-    )
-    (package / "other.py").write_text(
-        "from numba import njit\n\n\n@njit(cache=True)\ndef g(x):\n    return 2 * x\n"
-    )
+def _clone(directory, tests: bool = True) -> None:
+    """A source tree: ``sim.kern.f``, a kernel ``sim.other.g`` it does not call, and (with
+    ``tests``) a test kernel ``tests.tk.h``."""
+    files = {
+        "sim/kern.py": "@njit(cache=True)\ndef f(x):\n    return x + 1\n",
+        "sim/other.py": "@njit(cache=True)\ndef g(x):\n    return 2 * x\n",
+        "tests/tk.py": "@njit(cache=True)\ndef h(x):\n    return 3 * x\n",
+    }
+    for name, text in files.items():
+        if tests or not name.startswith("tests"):
+            path = directory / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            (path.parent / "__init__.py").write_text("")
+            path.write_text("from numba import njit\n\n\n" + text)
 
 
 def _probe(clone, cache, order: str = "cubix first") -> dict:
@@ -149,34 +156,36 @@ def _probe(clone, cache, order: str = "cubix first") -> dict:
     return json.loads(done.stdout)
 
 
+def _edit(path, old: str, new: str) -> None:
+    path.write_text(path.read_text().replace(old, new))
+
+
 def test_clones_of_the_same_sources_share_kernels_and_any_kernel_edit_compiles_afresh(tmp_path):
     cache = tmp_path / "cache"
-    a, b = tmp_path / "a", tmp_path / "b"
+    a, b, installed = tmp_path / "a", tmp_path / "b", tmp_path / "site"
     _clone(a)
     _clone(b)
+    _clone(installed, tests=False)
     first = _probe(a, cache)
-    assert (first["value"], first["hits"], first["misses"]) == (2.0, 0, 1)
-    assert first["path"] == str(Path(first["dir"]) / "tests")  # in the fingerprint's dir
+    assert (first["values"], first["hits"]) == ([2.0, 3.0], [0, 0])
+    assert first["path"] == str(Path(first["dir"]) / "sim")  # in the fingerprint's dir
     # another clone of the same sources, numba loaded before or after the package
     for order in ("cubix first", "numba first"):
         again = _probe(b, cache, order)
-        assert (again["dir"], again["value"], again["hits"], again["misses"]) == (
-            first["dir"],
-            2.0,
-            1,
-            0,
-        )
+        assert (again["dir"], again["values"], again["hits"]) == (first["dir"], [2.0, 3.0], [1, 1])
+    # an installed copy (no tests) shares the kernels of the tree it came from
+    assert _probe(installed, cache)["hits"] == [1]
     # an edit to a kernel file f does not call: numba alone would load f from its cache
     # (its own file did not change); the fingerprint compiles every kernel afresh
-    (b / "tests" / "other.py").write_text((b / "tests" / "other.py").read_text() + "\n# x\n")
+    _edit(b / "sim" / "other.py", "2 * x", "4 * x")
     edited = _probe(b, cache)
-    assert edited["dir"] != first["dir"]
-    assert (edited["hits"], edited["misses"]) == (0, 1)
-    (b / "tests" / "kern.py").write_text(
-        (b / "tests" / "kern.py").read_text().replace("x + 1", "x + 2")
-    )
-    assert _probe(b, cache)["value"] == 3.0
-    assert _probe(a, cache)["hits"] == 1  # the first clone's kernels are still there
+    assert edited["dir"] != first["dir"] and edited["hits"] == [0, 0]
+    _edit(b / "sim" / "kern.py", "x + 1", "x + 2")
+    assert _probe(b, cache)["values"] == [3.0, 3.0]
+    # a test kernel's edit: the test kernels compile afresh, the installed ones load
+    _edit(b / "tests" / "tk.py", "3 * x", "5 * x")
+    tested = _probe(b, cache)
+    assert (tested["values"], tested["hits"]) == ([3.0, 5.0], [1, 0])
 
 
 def test_an_unwritable_cache_directory_falls_back_to_the_in_tree_cache(tmp_path):
@@ -185,8 +194,8 @@ def test_an_unwritable_cache_directory_falls_back_to_the_in_tree_cache(tmp_path)
     not_a_directory = tmp_path / "file"
     not_a_directory.write_text("")
     got = _probe(a, not_a_directory)
-    assert got["dir"] is None and got["value"] == 2.0
-    assert got["path"] == str(a / "tests" / "__pycache__")
+    assert got["dir"] is None and got["values"] == [2.0, 3.0]
+    assert got["path"] == str(a / "sim" / "__pycache__")
 
 
 def test_only_the_most_recently_used_fingerprints_are_kept(tmp_path):
