@@ -48,6 +48,7 @@ __all__ = [
     "CACHE_ENV",
     "kernels_cached",
     "compile_notice",
+    "dispatcher_cached",
     "drop_stale_kernels",
     "kernel_cache_location",
     "kernel_cache_root",
@@ -76,7 +77,8 @@ _ROOT = Path(__file__).resolve().parents[1]
 _ACTIVE: tuple[Path, Path, str, str] | None = None
 
 
-def _index_exists(dispatcher) -> bool:
+def dispatcher_cached(dispatcher) -> bool:
+    """True when a numba dispatcher has a cache index (it was compiled before)."""
     cache = getattr(dispatcher, "_cache", None)
     index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
     return bool(index) and os.path.exists(index)
@@ -88,7 +90,7 @@ def kernels_cached() -> bool:
     from cubix_mission import control_kernels, odometry_kernels, trajectory_kernel
 
     return all(
-        _index_exists(d)
+        dispatcher_cached(d)
         for d in (
             control_kernels.pose_control_kernel,
             control_kernels.direct_tension_kernel,

@@ -72,9 +72,12 @@ def pytest_configure(config):
     ``tests/integration/test_compile_determinism.py`` (workers inherit the path)."""
     if os.environ.get("PYTEST_XDIST_WORKER") or not getattr(config.option, "numprocesses", None):
         return
-    from cubix_mission.compile_cache import kernels_cached
+    from cubix_mission.compile_cache import dispatcher_cached, kernels_cached
+    from sim.control_cycle import control_cycle
 
-    if not kernels_cached():
+    # the simulator's cycle too: the longest to compile (a cache that holds only the
+    # controllers, from a test of them, would leave it to every worker)
+    if not (kernels_cached() and dispatcher_cached(control_cycle)):
         import tempfile
 
         log = Path(tempfile.mkdtemp(prefix="cubix-cold-")) / "cold.mcap"
