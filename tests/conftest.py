@@ -10,6 +10,7 @@ with ``--dist load``, which hands out contiguous chunks).
 
 from __future__ import annotations
 
+import gc
 import os
 import resource
 from pathlib import Path
@@ -25,6 +26,16 @@ cv2.setNumThreads(1)
 
 def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: 0 if item.get_closest_marker("slow") else 1)
+
+
+def pytest_collection_finish(session):
+    """Each worker holds what it imported and collected (and, later, decoded shared logs)
+    for the whole session: frozen out of the collector's generations, and with young
+    collections 14x rarer, the cyclic GC costs the suite about 8 CPU-s instead of 16
+    (measured with ``gc.callbacks`` on the 3 workers of a full run)."""
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(10_000, 10, 10)
 
 
 def pytest_xdist_auto_num_workers(config):
