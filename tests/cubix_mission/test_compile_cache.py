@@ -19,7 +19,10 @@ from cubix_mission.trajectory import Pose, Trajectory
 
 
 def test_an_empty_cache_is_reported_as_a_compile_to_come(tmp_path):
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path))
+    from cubix_mission.compile_cache import CACHE_ENV
+
+    env = {k: v for k, v in os.environ.items() if k != CACHE_ENV}  # numba's own cache:
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)  # an empty one
     out = subprocess.run(
         [sys.executable, "-m", "cubix_mission.launcher", "--version"],
         capture_output=True,
