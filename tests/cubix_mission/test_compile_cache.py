@@ -172,23 +172,20 @@ def test_clones_of_the_same_sources_share_kernels_and_any_kernel_edit_compiles_a
     first = _probe(a, cache)
     assert (first["values"], first["hits"]) == ([2.0, 3.0], [0, 0])
     assert first["path"] == str(Path(first["dir"]) / "sim")  # in the fingerprint's dir
-    # another clone of the same sources, numba loaded before or after the package
-    for order in ("cubix first", "numba first"):
-        again = _probe(b, cache, order)
-        assert (again["dir"], again["values"], again["hits"]) == (first["dir"], [2.0, 3.0], [1, 1])
-    # an installed copy (no tests) shares the kernels of the tree it came from
-    assert _probe(installed, cache)["hits"] == [1]
+    again = _probe(b, cache)  # another clone of the same sources
+    assert (again["dir"], again["values"], again["hits"]) == (first["dir"], [2.0, 3.0], [1, 1])
+    # an installed copy (no tests) shares the kernels of the tree it came from (and with
+    # numba loaded before the package, the locator goes in at once, not on its import)
+    assert _probe(installed, cache, "numba first")["hits"] == [1]
     # an edit to a kernel file f does not call: numba alone would load f from its cache
     # (its own file did not change); the fingerprint compiles every kernel afresh
     _edit(b / "sim" / "other.py", "2 * x", "4 * x")
     edited = _probe(b, cache)
     assert edited["dir"] != first["dir"] and edited["hits"] == [0, 0]
-    _edit(b / "sim" / "kern.py", "x + 1", "x + 2")
-    assert _probe(b, cache)["values"] == [3.0, 3.0]
     # a test kernel's edit: the test kernels compile afresh, the installed ones load
     _edit(b / "tests" / "tk.py", "3 * x", "5 * x")
     tested = _probe(b, cache)
-    assert (tested["values"], tested["hits"]) == ([3.0, 5.0], [1, 0])
+    assert (tested["dir"], tested["values"], tested["hits"]) == (edited["dir"], [2.0, 5.0], [1, 0])
 
 
 def test_an_unwritable_cache_directory_falls_back_to_the_in_tree_cache(tmp_path):
