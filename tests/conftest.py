@@ -18,6 +18,8 @@ from pathlib import Path
 import cv2
 import pytest
 
+import cubix_mission  # noqa: F401  (first: its kernel cache is in place before any kernel loads)
+
 # The suite's workers fill the cores already: OpenCV's own thread pool (the simulated
 # drones' tag detection, camera remaps) only adds spinning on top (measured on a
 # flying_anchors deploy: 21.6 CPU-s with its 2 threads, 20.1 with 1, the same log).
