@@ -5,6 +5,7 @@ and clock) and a :class:`SimRobot` (the :class:`cubix_mission.interfaces.RobotBa
 that sees it only through its sensors). Models: ``docs/simulator.md``.
 """
 
+import cubix_mission  # noqa: F401  (first: its kernel cache is in place before a kernel loads)
 from drone.lazy_exports import lazy_exports
 
 __all__ = ["SimWorld", "SimRobot", "create_backend"]
