@@ -14,7 +14,8 @@ would run the old winch law with no error). So the kernels are cached by the
 (:func:`kernel_fingerprint`; a test kernel also by the tests' kernel sources),
 in a user-wide directory (:func:`kernel_cache_root`: ``$CUBIX_KERNEL_CACHE``, else
 ``$XDG_CACHE_HOME/cubix-mission/kernels``, else ``~/.cache/cubix-mission/kernels``),
-one subdirectory per fingerprint. :func:`use_kernel_cache`, called when the package
+one subdirectory per fingerprint and numba version (:func:`kernel_cache_key`).
+:func:`use_kernel_cache`, called when the package
 is imported, points numba there:
 
 - an edit to any installed kernel source is a new fingerprint: every kernel compiles
@@ -50,6 +51,7 @@ __all__ = [
     "compile_notice",
     "dispatcher_cached",
     "drop_stale_kernels",
+    "kernel_cache_key",
     "kernel_cache_location",
     "kernel_cache_root",
     "kernel_fingerprint",
@@ -147,6 +149,22 @@ def kernel_fingerprint(root: Path | None = None, packages: tuple = _PRODUCT) -> 
     return digest.hexdigest()
 
 
+def kernel_cache_key(fingerprint: str | None = None) -> str:
+    """The name of the kernel cache's directory for ``fingerprint`` (default: of the
+    installed sources) and this numba: two virtual environments with different numba
+    versions keep their own (numba would reject the other's entries and overwrite
+    them, so each switch would compile afresh)."""
+    import importlib.metadata
+
+    fingerprint = kernel_fingerprint() if fingerprint is None else fingerprint
+    try:
+        numba_version = importlib.metadata.version("numba")
+    except importlib.metadata.PackageNotFoundError:  # pragma: no cover - numba is required
+        numba_version = "unknown"
+    key = hashlib.sha256(f"{fingerprint} numba {numba_version}".encode()).hexdigest()
+    return key[:24]
+
+
 def kernel_cache_root() -> Path | None:
     """The user-wide kernel cache directory (module docstring), or None for numba's
     in-tree cache (``CUBIX_KERNEL_CACHE=in-tree`` or empty, or ``NUMBA_CACHE_DIR`` set)."""
@@ -175,7 +193,7 @@ def use_kernel_cache(root: Path | None = None, cache_root: Path | None = None) -
     except OSError:
         return None
     if cache_root is not None:
-        directory = cache_root / fingerprint[:24]
+        directory = cache_root / kernel_cache_key(fingerprint)
         try:
             directory.mkdir(parents=True, exist_ok=True)
             tempfile.TemporaryFile(dir=directory).close()  # writable (and not full)

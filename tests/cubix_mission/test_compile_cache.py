@@ -37,7 +37,7 @@ def test_an_empty_cache_is_reported_as_a_compile_to_come(tmp_path):
 
 
 def test_version_names_the_fingerprint_directory_of_a_new_kernel_cache(tmp_path):
-    from cubix_mission.compile_cache import CACHE_ENV, kernel_fingerprint
+    from cubix_mission.compile_cache import CACHE_ENV, kernel_cache_key
 
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env[CACHE_ENV] = str(tmp_path)
@@ -49,7 +49,7 @@ def test_version_names_the_fingerprint_directory_of_a_new_kernel_cache(tmp_path)
         timeout=60,
     ).stdout
     assert "not cached yet" in out
-    directory = tmp_path / kernel_fingerprint()[:24]
+    directory = tmp_path / kernel_cache_key()
     assert f"kernel cache: {directory} (shared by every copy of these sources)" in out
     assert [p.name for p in tmp_path.iterdir()] == [directory.name]
 
@@ -240,3 +240,19 @@ def test_where_the_kernel_cache_is(monkeypatch, tmp_path):
     assert kernel_cache_root() == tmp_path / "mine"
     monkeypatch.setenv(CACHE_ENV, "in-tree")
     assert kernel_cache_root() is None
+
+
+def test_each_numba_version_keeps_its_own_kernel_cache(monkeypatch):
+    """numba rejects another version's cache entries and overwrites them: two virtual
+    environments with different numba would compile afresh at each switch."""
+    import importlib.metadata
+
+    from cubix_mission.compile_cache import kernel_cache_key
+
+    here = kernel_cache_key("f" * 64)
+    assert kernel_cache_key("f" * 64) == here != kernel_cache_key("e" * 64)
+    real = importlib.metadata.version
+    monkeypatch.setattr(
+        importlib.metadata, "version", lambda name: "0.1" if name == "numba" else real(name)
+    )
+    assert kernel_cache_key("f" * 64) != here
