@@ -68,6 +68,12 @@ def static_equilibrium(robot, anchors, winches, tensions, y, z, yaw0):
     return least_squares(residual, [0.0, y, z, 0.0, 0.0, 0.0]).x[:3]
 
 
+#: the tests that read the shared run's truth run on the protocol-link tests' worker,
+#: which reads it too: its /sim/truth is decoded once (2.6 CPU-s a decode)
+SHARED_TRUTH = pytest.mark.xdist_group("links")
+
+
+@SHARED_TRUTH
 def test_flying_anchors_mission(mission_log):
     code, reader = mission_log("flying_anchors")
     assert code == 0
@@ -155,6 +161,7 @@ def test_flying_anchors_mission(mission_log):
     assert all(not d["flying"] for d in end["drones"])
 
 
+@SHARED_TRUTH
 def test_per_drone_metrics_of_the_run_summary(mission_log, mission_finished):
     """``run --json``'s per-drone metrics agree with the log: the tag detections with
     the /drone/<name>/tag messages, the wraps with the truth's winding when each deploy
@@ -189,6 +196,7 @@ def test_per_drone_metrics_of_the_run_summary(mission_log, mission_finished):
         assert abs(m["closest_approach_m"] - min(clearance)) < ESTIMATE_MAX
 
 
+@SHARED_TRUTH
 def test_each_drone_camera_frame_is_on_tf(mission_log):
     """The images' frame ``<drone>/camera`` is on /tf: at the drone, looking (optical z)
     along its true heading, image y down."""
