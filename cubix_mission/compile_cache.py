@@ -74,6 +74,8 @@ KEEP = 4
 #: may be running those sources)
 _IN_USE_S = 600.0
 _ROOT = Path(__file__).resolve().parents[1]
+#: the first failed save of a kernel (it is said once per process)
+_SAVE_FAILED: list[OSError] = []
 #: (source root, cache directory, fingerprint, fingerprint with the tests' kernels)
 #: while the user-wide cache is in use
 _ACTIVE: tuple[Path, Path, str, str] | None = None
@@ -242,7 +244,36 @@ def _install_locator(caching) -> bool:
         return False
     if not any(c.__name__ == "_FingerprintLocator" for c in locators):
         locators.insert(0, _fingerprint_locator_class(caching._CacheLocator))
+        _tolerate_failed_saves(getattr(caching, "Cache", None))
     return True
+
+
+def _tolerate_failed_saves(cache_class) -> None:
+    """A kernel the fingerprint cache cannot store (a full disk, a quota) still runs, as
+    compiled in memory, and the console says so once; numba itself would raise out of
+    the kernel's first call (before a run starts: a traceback, not a mission)."""
+    save = getattr(cache_class, "save_overload", None)
+    if save is None or getattr(save, "tolerates_failed_saves", False):
+        return  # pragma: no cover - depends on numba's internals
+
+    def save_overload(self, sig, data):
+        try:
+            save(self, sig, data)
+        except OSError as e:
+            locator = getattr(getattr(self, "_impl", None), "locator", None)
+            if type(locator).__name__ != "_FingerprintLocator":
+                raise
+            if not _SAVE_FAILED:
+                _SAVE_FAILED.append(e)
+                print(
+                    f"kernel cache: cannot store the compiled core in "
+                    f"{locator.get_cache_path()} ({e.strerror or e}); it runs uncached",
+                    file=sys.stderr,
+                    flush=True,
+                )
+
+    save_overload.tolerates_failed_saves = True
+    cache_class.save_overload = save_overload
 
 
 class _AfterNumbaCaching(importlib.abc.MetaPathFinder):

@@ -256,3 +256,34 @@ def test_each_numba_version_keeps_its_own_kernel_cache(monkeypatch):
         importlib.metadata, "version", lambda name: "0.1" if name == "numba" else real(name)
     )
     assert kernel_cache_key("f" * 64) != here
+
+
+_FULL_DISK = """
+import errno, sys
+import numba.core.caching as caching
+
+def full(self, name, data):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+caching.IndexDataCacheFile._save_data = full
+from cubix_mission.compile_cache import use_kernel_cache
+use_kernel_cache(root=".", cache_root=sys.argv[1])
+import sim.kern, sim.other
+print(sim.kern.f(1.0), sim.other.g(1.0))
+"""
+
+
+def test_a_full_disk_leaves_the_kernels_running_uncached_and_says_so_once(tmp_path):
+    a = tmp_path / "a"
+    _clone(a)
+    done = subprocess.run(
+        [sys.executable, "-c", _FULL_DISK, str(tmp_path / "cache")],
+        cwd=a,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["2.0", "2.0"]
+    said = [line for line in done.stderr.splitlines() if line.startswith("kernel cache:")]
+    assert len(said) == 1 and "No space left on device" in said[0] and "uncached" in said[0]
