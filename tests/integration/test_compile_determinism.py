@@ -6,8 +6,10 @@ edits to a kernel's callees in other modules; a stale entry shows up here as a
 difference).
 
 The cold run is the one tests/conftest.py makes before the workers start when the
-cache is cold (every fresh install, CI): compiling twice would cost the suite
-another 35 CPU-seconds. With a warm cache there is no cold run to compare with."""
+cache is cold (a new machine, or the first session after a kernel source changed:
+the cache is keyed by the kernel sources, cubix_mission.compile_cache): compiling
+twice would cost the suite another 35 CPU-seconds. With a warm cache there is no
+cold run to compare with."""
 
 from __future__ import annotations
 
@@ -24,8 +26,8 @@ pytestmark = pytest.mark.slow
 
 @pytest.mark.skipif(
     not os.environ.get(COLD_LOG_ENV),
-    reason="the compiled core was cached: the cold-compile run happens on the first "
-    "test session after an install",
+    reason="the compiled core was cached: the cold-compile run happens on a new machine "
+    "or in the first test session after a kernel source changed",
 )
 def test_a_cold_compile_gives_the_same_log_as_the_cache(tmp_path):
     cold = Path(os.environ[COLD_LOG_ENV])
