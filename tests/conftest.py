@@ -79,8 +79,8 @@ COLD_LOG_ENV = "CUBIX_TEST_COLD_COMPILE_LOG"
 
 
 def pytest_configure(config):
-    """Before the xdist workers start, compile the 1 kHz core once if numba's cache is
-    cold (the first run after an install): otherwise every worker compiles the same
+    """Before the xdist workers start, compile the 1 kHz core once if the kernel cache is
+    cold (a new machine, or changed kernel sources): otherwise every worker compiles the same
     kernels at the same time, several times the CPU. The run's log is kept for
     ``tests/integration/test_compile_determinism.py`` (workers inherit the path)."""
     if os.environ.get("PYTEST_XDIST_WORKER") or not getattr(config.option, "numprocesses", None):
