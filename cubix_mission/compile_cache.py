@@ -74,6 +74,8 @@ KEEP = 4
 #: may be running those sources)
 _IN_USE_S = 600.0
 _ROOT = Path(__file__).resolve().parents[1]
+#: the fingerprint locator class, once it is in numba's list
+_LOCATOR: type | None = None
 #: the first failed save of a kernel (it is said once per process)
 _SAVE_FAILED: list[OSError] = []
 #: (source root, cache directory, fingerprint, fingerprint with the tests' kernels)
@@ -124,31 +126,38 @@ def kernel_cache_location() -> str:
     return "kernel cache: numba's, next to the modules (__pycache__)"
 
 
-def kernel_sources(root: Path | None = None, packages: tuple = _PACKAGES) -> list[Path]:
-    """The source files of the kernel packages that define numba kernels, sorted."""
+def _kernel_files(root: Path | None, packages: tuple) -> list[tuple[Path, bytes]]:
+    """``(path, contents)`` of the source files of ``packages`` that define numba
+    kernels, package by package, sorted (each file read once; unreadable ones skipped)."""
     root = _ROOT if root is None else root
     out = []
     for package in packages:
         for path in sorted((root / package).rglob("*.py")):
             try:
-                if b"njit" in path.read_bytes():
-                    out.append(path)
+                text = path.read_bytes()
             except OSError:
                 continue
+            if b"njit" in text:
+                out.append((path, text))
     return out
 
 
-def kernel_fingerprint(root: Path | None = None, packages: tuple = _PRODUCT) -> str:
-    """sha256 of the names and contents of :func:`kernel_sources` of ``packages`` (hex).
-
-    Raises:
-        OSError: a source cannot be read.
-    """
+def _digest(files: list[tuple[Path, bytes]]) -> str:
     digest = hashlib.sha256()
-    for path in kernel_sources(root, packages):
+    for path, text in files:
         digest.update(path.name.encode())
-        digest.update(path.read_bytes())
+        digest.update(text)
     return digest.hexdigest()
+
+
+def kernel_sources(root: Path | None = None, packages: tuple = _PACKAGES) -> list[Path]:
+    """The source files of the kernel packages that define numba kernels, sorted."""
+    return [path for path, _ in _kernel_files(root, packages)]
+
+
+def kernel_fingerprint(root: Path | None = None, packages: tuple = _PRODUCT) -> str:
+    """sha256 of the names and contents of :func:`kernel_sources` of ``packages`` (hex)."""
+    return _digest(_kernel_files(root, packages))
 
 
 def kernel_cache_key(fingerprint: str | None = None) -> str:
@@ -190,24 +199,25 @@ def use_kernel_cache(root: Path | None = None, cache_root: Path | None = None) -
     cache_root = kernel_cache_root() if cache_root is None else Path(cache_root)
     _ACTIVE = None
     try:
-        fingerprint = kernel_fingerprint(root)
-        with_tests = kernel_fingerprint(root, _PACKAGES)
+        files = _kernel_files(root, _PACKAGES)
     except OSError:
         return None
+    with_tests = _digest(files)
     if cache_root is not None:
+        fingerprint = _digest([f for f in files if f[0].relative_to(root).parts[0] in _PRODUCT])
         directory = cache_root / kernel_cache_key(fingerprint)
         try:
             directory.mkdir(parents=True, exist_ok=True)
             tempfile.TemporaryFile(dir=directory).close()  # writable (and not full)
             os.utime(directory)  # most recently used
         except OSError:
-            directory = None
-        if directory is not None:
+            pass
+        else:
             _ACTIVE = (root, directory, fingerprint, with_tests)
             if _locator_hook():
                 _prune(cache_root, directory)
                 return directory
-    _ACTIVE = None
+            _ACTIVE = None
     drop_stale_kernels(root, with_tests)
     return None
 
@@ -235,15 +245,16 @@ def _in_tree() -> None:
 
 
 def _install_locator(caching) -> bool:
-    """Put the fingerprint locator first in numba's cache locators (once); when this numba
-    has no locator list to join, fall back to the in-tree cache."""
+    """Put the fingerprint locator first in numba's cache locators (once); False when this
+    numba has no locator list to join."""
     impl = getattr(caching, "CacheImpl", None) or getattr(caching, "_CacheImpl", None)
     locators = getattr(impl, "_locator_classes", None)
     if not isinstance(locators, list) or not hasattr(caching, "_CacheLocator"):
-        _in_tree()  # pragma: no cover - depends on numba's internals
-        return False
-    if not any(c.__name__ == "_FingerprintLocator" for c in locators):
-        locators.insert(0, _fingerprint_locator_class(caching._CacheLocator))
+        return False  # pragma: no cover - depends on numba's internals
+    global _LOCATOR
+    if _LOCATOR is None:
+        _LOCATOR = _fingerprint_locator_class(caching._CacheLocator)
+        locators.insert(0, _LOCATOR)
         _tolerate_failed_saves(getattr(caching, "Cache", None))
     return True
 
@@ -261,7 +272,7 @@ def _tolerate_failed_saves(cache_class) -> None:
             save(self, sig, data)
         except OSError as e:
             locator = getattr(getattr(self, "_impl", None), "locator", None)
-            if type(locator).__name__ != "_FingerprintLocator":
+            if _LOCATOR is None or not isinstance(locator, _LOCATOR):
                 raise
             if not _SAVE_FAILED:
                 _SAVE_FAILED.append(e)
@@ -293,8 +304,8 @@ class _AfterNumbaCaching(importlib.abc.MetaPathFinder):
 
         def exec_and_install(module) -> None:
             exec_module(module)
-            if _ACTIVE is not None:
-                _install_locator(module)  # else (or when it cannot): the in-tree cache
+            if _ACTIVE is not None and not _install_locator(module):
+                _in_tree()  # pragma: no cover - depends on numba's internals
 
         spec.loader.exec_module = exec_and_install
         return spec
@@ -363,14 +374,13 @@ def drop_stale_kernels(root: Path | None = None, fingerprint: str | None = None)
     raises: a read-only install keeps its caches as they are."""
     root = _ROOT if root is None else root
     try:
-        sources = kernel_sources(root)
-        if fingerprint is None:
-            fingerprint = kernel_fingerprint(root, _PACKAGES)
+        files = _kernel_files(root, _PACKAGES)
+        fingerprint = _digest(files) if fingerprint is None else fingerprint
         stamp = root / "cubix_mission" / "__pycache__" / _STAMP
         if stamp.is_file() and stamp.read_text().strip() == fingerprint:
             return False
         removed = False
-        for path in sources:
+        for path, _ in files:
             cache = path.parent / "__pycache__"
             for entry in cache.glob(f"{path.stem}.*.nb[ic]") if cache.is_dir() else ():
                 entry.unlink(missing_ok=True)

@@ -18,18 +18,23 @@ from cubix_mission.robot import load_robot
 from cubix_mission.trajectory import Pose, Trajectory
 
 
-def test_an_empty_cache_is_reported_as_a_compile_to_come(tmp_path):
-    from cubix_mission.compile_cache import CACHE_ENV
-
-    env = {k: v for k, v in os.environ.items() if k != CACHE_ENV}  # numba's own cache:
-    env["NUMBA_CACHE_DIR"] = str(tmp_path)  # an empty one
-    out = subprocess.run(
+def _version(env: dict) -> str:
+    """What ``cubix-mission --version`` prints in a fresh process with ``env``."""
+    return subprocess.run(
         [sys.executable, "-m", "cubix_mission.launcher", "--version"],
         capture_output=True,
         text=True,
         env=env,
         timeout=60,
     ).stdout
+
+
+def test_an_empty_cache_is_reported_as_a_compile_to_come(tmp_path):
+    from cubix_mission.compile_cache import CACHE_ENV
+
+    env = {k: v for k, v in os.environ.items() if k != CACHE_ENV}  # numba's own cache:
+    env["NUMBA_CACHE_DIR"] = str(tmp_path)  # an empty one
+    out = _version(env)
     assert out.splitlines()[0].startswith("cubix-mission ")
     assert "not cached yet" in out
     assert f"kernel cache: numba's, in NUMBA_CACHE_DIR ({tmp_path})" in out
@@ -41,13 +46,7 @@ def test_version_names_the_fingerprint_directory_of_a_new_kernel_cache(tmp_path)
 
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
     env[CACHE_ENV] = str(tmp_path)
-    out = subprocess.run(
-        [sys.executable, "-m", "cubix_mission.launcher", "--version"],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=60,
-    ).stdout
+    out = _version(env)
     assert "not cached yet" in out
     directory = tmp_path / kernel_cache_key()
     assert f"kernel cache: {directory} (shared by every copy of these sources)" in out
